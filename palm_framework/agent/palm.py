@@ -1,0 +1,224 @@
+"""PALM Phase 3: recursive planning and learning over a grounded hierarchy (Algorithm 1).
+
+Each grounded subtask projects the ground state through its abstraction, asks its planner
+for a child under its learned model, runs the child (a primitive step in the environment, or
+a recursive call), and updates its model with the multi-time transition it observed.  With
+``wait_for_children`` a parent ignores transitions made while its child was still learning
+(the KWIK signal), so models settle from the bottom up.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable, Hashable, Iterable
+from dataclasses import dataclass, field
+from enum import Enum
+from typing import Any
+
+import numpy as np
+
+from palm_framework.abstract_space import AbstractSpace, Ending
+from palm_framework.hierarchy.grounding import ChildRef, GroundedSubtask, Grounder
+from palm_framework.hierarchy.loader import Hierarchy
+from palm_framework.protocols import LearnerContext, ModelLearner, Planner, Task
+from palm_framework.state import Action, State
+
+
+class Exit(Enum):
+    """How a call of a subtask ended."""
+
+    GOAL = "goal"
+    FAILURE = "failure"
+    TASK_DONE = "task done"  # the task's own goal was reached inside a child
+    CAPPED = "capped"  # the episode's step cap was reached
+
+
+StepObserver = Callable[[list[str], Action, State, float], None]
+
+_EXITS = {Ending.GOAL: Exit.GOAL, Ending.FAILURE: Exit.FAILURE}
+
+
+@dataclass
+class SubtaskModel:
+    """What one (possibly shared) lifted-subtask model owns: states, learner, planner."""
+
+    key: Hashable
+    space: AbstractSpace
+    learner: ModelLearner
+    planner: Planner
+    gamma: float
+    rewards: Any
+    groundings: set[str] = field(default_factory=set)
+
+
+@dataclass
+class EpisodeResult:
+    """The outcome of one episode."""
+
+    steps: int
+    reward: float
+    seconds: float
+    plan_seconds: float
+    decisions: int
+    reached_goal: bool
+
+
+@dataclass
+class PalmSettings:
+    """Switches of the agent itself (the planners and learners have their own)."""
+
+    wait_for_children: bool = True
+    step_cap: int | None = None  # None: the task's own cap
+
+
+class PalmAgent:
+    """A PALM agent for one task: models persist across its episodes."""
+
+    def __init__(
+        self,
+        hierarchy: Hierarchy,
+        task: Task,
+        registry: Any,
+        seed: np.random.SeedSequence | int,
+        settings: PalmSettings | None = None,
+    ) -> None:
+        self.hierarchy = hierarchy
+        self.task = task
+        self.registry = registry
+        self.settings = settings or PalmSettings()
+        self.grounder = Grounder(hierarchy, task)
+        self.models: dict[Hashable, SubtaskModel] = {}
+        self._seeds = seed if isinstance(seed, np.random.SeedSequence) else (
+            np.random.SeedSequence(seed)
+        )
+        self._cap = self.settings.step_cap or task.step_cap
+        self._steps = 0
+        self._reward = 0.0
+        self._plan_seconds = 0.0
+        self._decisions = 0
+        self._env_rng: np.random.Generator | None = None
+        self._stack: list[str] = []
+        #: called after every primitive step with (subtask stack, action, new state, reward)
+        self.on_step: StepObserver | None = None
+
+    # models -----------------------------------------------------------------------------
+
+    def model_for(self, node: GroundedSubtask) -> SubtaskModel:
+        found = self.models.get(node.model_key)
+        if found is None:
+            found = self._new_model(node)
+            self.models[node.model_key] = found
+        found.groundings.add(node.label)
+        return found
+
+    def _new_model(self, node: GroundedSubtask) -> SubtaskModel:
+        spec = node.spec
+        rng_planner, rng_learner = (np.random.default_rng(s) for s in self._seeds.spawn(2))
+        space = AbstractSpace()
+        context = LearnerContext(space, spec.gamma, spec.rewards, rng_learner, node.label)
+        learner_cls = self.registry.learner(spec.learner.name)
+        planner_cls = self.registry.planner(spec.planner.name)
+        learner = learner_cls(spec.learner.settings, context)
+        planner = planner_cls(spec.planner.settings, rng_planner)
+        return SubtaskModel(node.model_key, space, learner, planner, spec.gamma, spec.rewards)
+
+    # episodes ---------------------------------------------------------------------------
+
+    def run_episode(self, env_rng: np.random.Generator) -> EpisodeResult:
+        """Run one episode from the task's start state to its goal or the step cap."""
+        self._steps, self._reward, self._plan_seconds, self._decisions = 0, 0.0, 0.0, 0
+        self._env_rng = env_rng
+        start = time.perf_counter()
+        state = self.task.initial_state()
+        if not self.task.is_terminal(state):
+            self._stack = [self.grounder.root.label]
+            state, *_ = self._run(self.grounder.root, state)
+        seconds = time.perf_counter() - start
+        return EpisodeResult(self._steps, self._reward, seconds, self._plan_seconds,
+                             self._decisions, self.task.is_terminal(state))
+
+    def _observe(
+        self, node: GroundedSubtask, model: SubtaskModel, state: State
+    ) -> tuple[int, Ending, dict[int, ChildRef]]:
+        ending = node.ending(state)
+        offered: dict[int, ChildRef] = {}
+        if ending is Ending.RUNNING:
+            space = model.space
+            for ref in node.children(state):
+                offered[space.action_id(ref.key)] = ref
+        sid = model.space.observe(node.abstract(state), ending, offered)
+        return sid, ending, offered
+
+    def _run(self, node: GroundedSubtask, state: State) -> tuple[State, Exit, int, bool]:
+        """Algorithm 1 for ``node`` from ``state``: returns (state, exit, k, all known)."""
+        model = self.model_for(node)
+        learner, planner, rewards = model.learner, model.planner, model.rewards
+        task = self.task
+        wait = self.settings.wait_for_children
+        total_k, all_known = 0, True
+        sid, ending, offered = self._observe(node, model, state)
+        while True:
+            if ending is not Ending.RUNNING:
+                return state, _EXITS[ending], total_k, all_known
+            if task.is_terminal(state):
+                return state, Exit.TASK_DONE, total_k, all_known
+            if self._steps >= self._cap:
+                return state, Exit.CAPPED, total_k, all_known
+            if not offered:
+                raise RuntimeError(
+                    f"subtask {node.label} has no applicable child in an unfinished state; "
+                    "check its children's 'when' conditions"
+                )
+            began = time.perf_counter()
+            aid = planner.plan(learner.model, sid)
+            self._plan_seconds += time.perf_counter() - began
+            self._decisions += 1
+            ref = offered[aid]
+            if ref.action is not None:
+                state, reward, _ = task.step(state, ref.action, self._env_rng)  # type: ignore[arg-type]
+                self._steps += 1
+                self._reward += reward
+                if self.on_step is not None:
+                    self.on_step(self._stack, ref.action, state, reward)
+                exit_, k, child_known = None, 1, True
+            else:
+                self._stack.append(ref.subtask.label)  # type: ignore[union-attr]
+                state, exit_, k, child_known = self._run(ref.subtask, state)  # type: ignore[arg-type]
+                self._stack.pop()
+            total_k += k
+            next_sid, ending, offered = self._observe(node, model, state)
+            if exit_ is Exit.CAPPED or k == 0:
+                sid = next_sid
+                continue  # a truncated option is no sample of its outcome
+            if child_known or not wait:
+                if ending is Ending.GOAL:
+                    r = rewards.goal
+                elif ending is Ending.FAILURE:
+                    r = rewards.failure
+                else:
+                    r = rewards.step
+                all_known = learner.update(sid, aid, next_sid, r, k) and all_known
+            else:
+                all_known = False
+            sid = next_sid
+
+    # inspection -------------------------------------------------------------------------
+
+    def known_fraction(self) -> dict[str, float]:
+        """Per model, the share of observed (state, action) pairs that are known."""
+        out = {}
+        for model in self.models.values():
+            pairs = [(s, a) for s in range(model.space.num_states)
+                     for a in model.space.applicable[s]]
+            known = sum(model.learner.is_known(s, a) for s, a in pairs)
+            out[_label(model.key)] = known / len(pairs) if pairs else 1.0
+        return out
+
+
+def _label(key: Hashable) -> str:
+    name, args = key  # type: ignore[misc]
+    return f"{name}({', '.join(map(str, args))})" if args else str(name)
+
+
+def labels(models: Iterable[SubtaskModel]) -> list[str]:
+    return [_label(m.key) for m in models]

@@ -1,0 +1,293 @@
+"""The ``palm`` command: run experiments, validate and show hierarchies, list plugins.
+
+Bad input (a malformed file, an unknown name, a broken plugin under ``--strict``) is
+reported as one clear message per problem and exit status 2, never a traceback.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+from palm_framework.errors import Problem, ProblemsError
+
+EXIT_BAD_INPUT = 2
+DEFAULT_EXPERIMENT = "taxi-classic"
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    parser = _parser()
+    args = parser.parse_args(argv)
+    try:
+        return int(args.handler(args) or 0)
+    except ProblemsError as err:
+        for problem in err.problems:
+            print(f"error: {problem}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    except KeyboardInterrupt:
+        print("interrupted; rows of finished trials are kept", file=sys.stderr)
+        return 130
+
+
+def _parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="palm", description="Planning with Abstract Learned Models (PALM)."
+    )
+    parser.add_argument("--strict", action="store_true",
+                        help="treat a plugin that fails to load as an error")
+    sub = parser.add_subparsers(dest="command", required=True)
+
+    run = sub.add_parser("run", help="run an experiment file or a built-in preset")
+    run.add_argument("experiment", nargs="?", default=DEFAULT_EXPERIMENT,
+                     help=f"experiment file or preset name (default {DEFAULT_EXPERIMENT})")
+    run.add_argument("--trials", type=int, help="override the number of trials")
+    run.add_argument("--episodes", type=int, help="override the episodes per trial")
+    run.add_argument("--seed", type=int, help="override the seed")
+    run.add_argument("--agents", help="comma-separated agent labels to run (default all)")
+    run.add_argument("--out", type=Path, help="results folder (default runs/NAME-TIME)")
+    run.add_argument("--quiet", action="store_true", help="no progress lines")
+    run.set_defaults(handler=_cmd_run)
+
+    validate = sub.add_parser("validate", help="check hierarchy or experiment files")
+    validate.add_argument("files", nargs="+")
+    validate.set_defaults(handler=_cmd_validate)
+
+    schema = sub.add_parser("schema", help="print the JSON Schema of a file kind")
+    schema.add_argument("kind", nargs="?", default="hierarchy",
+                        choices=["hierarchy", "experiment"])
+    schema.set_defaults(handler=_cmd_schema)
+
+    plugins = sub.add_parser("plugins", help="list plugins, what they register, settings")
+    plugins.set_defaults(handler=_cmd_plugins)
+
+    presets = sub.add_parser("presets", help="list the built-in experiment presets")
+    presets.set_defaults(handler=_cmd_presets)
+
+    show = sub.add_parser("show", help="print a hierarchy as grounded on a task")
+    show.add_argument("hierarchy", help="hierarchy file or registered name")
+    _task_arguments(show)
+    show.set_defaults(handler=_cmd_show)
+
+    play = sub.add_parser("play", help="render one episode of an agent step by step")
+    play.add_argument("experiment", nargs="?", default=DEFAULT_EXPERIMENT)
+    play.add_argument("--agent", help="agent label (default the first)")
+    play.add_argument("--train", type=int, default=0,
+                      help="episodes to learn silently before the one shown")
+    play.add_argument("--seed", type=int, help="override the seed")
+    play.add_argument("--max-steps", type=int, default=200, help="steps shown at most")
+    play.set_defaults(handler=_cmd_play)
+
+    optimum = sub.add_parser("optimum",
+                             help="exact optimal expected steps: flat and per hierarchy")
+    optimum.add_argument("experiment", nargs="?", default=DEFAULT_EXPERIMENT)
+    optimum.add_argument("--trial", type=int, default=0, help="whose task (default 0)")
+    optimum.set_defaults(handler=_cmd_optimum)
+    return parser
+
+
+def _task_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--option", action="append", default=[], metavar="KEY=VALUE",
+                        help="a domain option (JSON value), e.g. --option passengers=2")
+    parser.add_argument("--seed", type=int, default=0, help="seed of the task drawn")
+
+
+def _registry(args: argparse.Namespace) -> Any:
+    from palm_framework.plugins import PluginLoadError, default_registry, load_plugins
+
+    if not args.strict:
+        registry = default_registry()
+        for problem in registry.problems:
+            print(f"warning: plugin {problem}", file=sys.stderr)
+        return registry
+    try:
+        return load_plugins(strict=True)
+    except PluginLoadError as err:
+        raise ProblemsError(
+            [Problem(f"plugin {p.plugin} ({p.package})", "", p.message) for p in err.problems]
+        ) from None
+
+
+# --------------------------------------------------------------------------- commands
+
+
+def _cmd_run(args: argparse.Namespace) -> int:
+    from palm_framework.experiments.config import load_experiment
+    from palm_framework.experiments.runner import (
+        format_summary,
+        read_rows,
+        run_experiment,
+        summarize,
+    )
+
+    registry = _registry(args)
+    agents = args.agents.split(",") if args.agents else None
+    experiment = load_experiment(args.experiment, registry, agents)
+    spec = experiment.spec
+    changes = {k: v for k, v in (("trials", args.trials), ("episodes", args.episodes),
+                                 ("seed", args.seed)) if v is not None}
+    for key, value in changes.items():
+        if value < (0 if key == "seed" else 1):
+            raise ProblemsError([Problem("command line", f"--{key}",
+                                         "must be at least " + ("0" if key == "seed" else "1"),
+                                         str(value))])
+    spec = spec.model_copy(update=changes)
+    experiment.spec = spec
+    out = args.out or Path("runs") / f"{spec.name}-{time.strftime('%Y%m%d-%H%M%S')}"
+    print(f"{spec.name}: {len(experiment.agents)} agent(s) x {spec.trials} trial(s) x "
+          f"{spec.episodes} episodes, seed {spec.seed} -> {out}")
+    progress = None if args.quiet else _progress_printer(spec.episodes)
+    path = run_experiment(experiment, registry, out, progress)
+    last = min(spec.summary_episodes, spec.episodes)
+    print(format_summary(summarize(read_rows(path), last), last))
+    print(f"episodes: {path}")
+    return 0
+
+
+def _progress_printer(episodes: int):
+    started = time.perf_counter()
+
+    def progress(agent: str, trial: int, episode: int, result: Any) -> None:
+        if episode == episodes:
+            print(f"  {agent} trial {trial}: last episode {result.steps} steps, "
+                  f"{time.perf_counter() - started:.1f} s so far", file=sys.stderr)
+
+    return progress
+
+
+def _cmd_validate(args: argparse.Namespace) -> int:
+    from palm_framework.experiments.config import check_experiment
+    from palm_framework.hierarchy.loader import check_hierarchy, read_json
+
+    registry = _registry(args)
+    failed = False
+    for name in args.files:
+        try:
+            data = read_json(Path(name))
+            if isinstance(data, dict) and "agents" in data:
+                check_experiment(data, name, registry)
+                kind = "experiment"
+            else:
+                check_hierarchy(data, name, registry)
+                kind = "hierarchy"
+            print(f"ok: {name} ({kind})")
+        except ProblemsError as err:
+            failed = True
+            for problem in err.problems:
+                print(f"error: {problem}", file=sys.stderr)
+    return EXIT_BAD_INPUT if failed else 0
+
+
+def _cmd_schema(args: argparse.Namespace) -> int:
+    from palm_framework.experiments.config import ExperimentSpec
+    from palm_framework.hierarchy.schema import HierarchySpec
+
+    model = HierarchySpec if args.kind == "hierarchy" else ExperimentSpec
+    print(json.dumps(model.model_json_schema(by_alias=True), indent=2))
+    return 0
+
+
+def _cmd_plugins(args: argparse.Namespace) -> int:
+    from palm_framework.plugins import describe
+
+    print(describe(_registry(args)))
+    return 0
+
+
+def _cmd_presets(args: argparse.Namespace) -> int:
+    from palm_framework.experiments.config import PRESET_FOLDER, preset_names
+
+    for name in preset_names():
+        data = json.loads((PRESET_FOLDER / f"{name}.json").read_text(encoding="utf-8"))
+        agents = ", ".join(a["label"] for a in data["agents"])
+        print(f"{name:<24} {data['description']}\n{'':<24} agents: {agents}")
+    return 0
+
+
+def _task_from_options(domain: Any, options: list[str], seed: int) -> Any:
+    import numpy as np
+    from pydantic import ValidationError
+
+    from palm_framework.errors import problems_from_validation
+
+    values: dict[str, Any] = {}
+    for item in options:
+        key, sep, raw = item.partition("=")
+        if not sep:
+            raise ProblemsError([Problem("command line", "--option",
+                                         "expected KEY=VALUE", item)])
+        try:
+            values[key] = json.loads(raw)
+        except json.JSONDecodeError:
+            values[key] = raw
+    try:
+        parsed = domain.Options.model_validate(values)
+    except ValidationError as err:
+        raise ProblemsError(problems_from_validation(err, "command line", ["--option"])) from None
+    return domain.sample_task(parsed, np.random.default_rng(seed))
+
+
+def _cmd_show(args: argparse.Namespace) -> int:
+    from palm_framework.hierarchy.loader import load_hierarchy
+    from palm_framework.hierarchy.show import describe_grounded
+
+    registry = _registry(args)
+    hierarchy = load_hierarchy(args.hierarchy, registry)
+    task = _task_from_options(hierarchy.domain, args.option, args.seed)
+    print(describe_grounded(hierarchy, task))
+    return 0
+
+
+def _cmd_play(args: argparse.Namespace) -> int:
+    from palm_framework.experiments.config import load_experiment
+    from palm_framework.experiments.runner import make_agent, trial_task
+
+    registry = _registry(args)
+    experiment = load_experiment(args.experiment, registry,
+                                 [args.agent] if args.agent else None)
+    if args.seed is not None:
+        experiment.spec = experiment.spec.model_copy(update={"seed": args.seed})
+    agent = experiment.agents[0]
+    task = trial_task(experiment, 0)
+    palm, env_rng = make_agent(experiment, agent, task, 0, registry)
+    for _ in range(args.train):
+        palm.run_episode(env_rng)
+    shown = 0
+
+    def show(stack: list[str], action: Any, state: Any, reward: float) -> None:
+        nonlocal shown
+        shown += 1
+        if shown <= args.max_steps:
+            print(f"step {shown}: {' > '.join(stack)} > {action}   reward {reward:+g}")
+            print(task.render(state))
+
+    print(f"{agent.spec.label} after {args.train} training episode(s); start:")
+    print(task.render(task.initial_state()))
+    palm.on_step = show
+    result = palm.run_episode(env_rng)
+    if shown > args.max_steps:
+        print(f"... {shown - args.max_steps} more steps not shown")
+    print(f"episode: {result.steps} steps, reward {result.reward:+.3f}, "
+          f"{'goal reached' if result.reached_goal else 'goal not reached'}")
+    return 0
+
+
+def _cmd_optimum(args: argparse.Namespace) -> int:
+    from palm_framework.analysis.optimal import optimum_report
+    from palm_framework.experiments.config import load_experiment
+    from palm_framework.experiments.runner import trial_task
+
+    registry = _registry(args)
+    experiment = load_experiment(args.experiment, registry)
+    task = trial_task(experiment, args.trial)
+    hierarchies = {a.spec.label: a.hierarchy for a in experiment.agents}
+    print(optimum_report(hierarchies, task))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

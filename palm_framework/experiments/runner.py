@@ -1,0 +1,144 @@
+"""Run an experiment: trials of every agent, one CSV row per episode, written as it goes.
+
+Randomness flows from the experiment's seed alone: trial ``t`` draws its task from
+``SeedSequence([seed, t])`` (the same task for every agent), and each agent's environment
+and planner/learner generators from streams keyed by the trial and the agent's label, so
+adding an agent or reordering them changes no one else's results.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import zlib
+from collections.abc import Callable, Iterator
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from palm_framework.agent.palm import EpisodeResult, PalmAgent, PalmSettings
+from palm_framework.experiments.config import Experiment, ResolvedAgent
+from palm_framework.experiments.stats import MeanCI, mean_ci
+from palm_framework.protocols import Task
+
+COLUMNS = ("agent", "trial", "episode", "steps", "reward", "seconds", "plan_seconds",
+           "decisions", "reached_goal")
+
+Progress = Callable[[str, int, int, EpisodeResult], None]
+
+
+def _label_key(label: str) -> int:
+    return zlib.crc32(label.encode("utf-8"))
+
+
+def trial_task(experiment: Experiment, trial: int) -> Task:
+    """The task of trial ``trial``: the same for every agent of the experiment."""
+    rng = np.random.default_rng(np.random.SeedSequence([experiment.spec.seed, trial]))
+    return experiment.domain.sample_task(experiment.options, rng)
+
+
+def make_agent(experiment: Experiment, agent: ResolvedAgent, task: Task, trial: int,
+               registry: Any) -> tuple[PalmAgent, np.random.Generator]:
+    """A fresh agent for one trial, and the generator its environment steps draw from."""
+    key = _label_key(agent.spec.label)
+    seed = experiment.spec.seed
+    env_rng = np.random.default_rng(np.random.SeedSequence([seed, trial, 1, key]))
+    settings = PalmSettings(agent.spec.wait_for_children, agent.spec.step_cap)
+    palm = PalmAgent(agent.hierarchy, task, registry,
+                     np.random.SeedSequence([seed, trial, 2, key]), settings)
+    return palm, env_rng
+
+
+def run_trial(experiment: Experiment, agent: ResolvedAgent, trial: int, registry: Any,
+              progress: Progress | None = None) -> Iterator[dict[str, Any]]:
+    """Yield one row per episode of ``agent`` in trial ``trial``."""
+    task = trial_task(experiment, trial)
+    palm, env_rng = make_agent(experiment, agent, task, trial, registry)
+    for episode in range(1, experiment.spec.episodes + 1):
+        result = palm.run_episode(env_rng)
+        if progress is not None:
+            progress(agent.spec.label, trial, episode, result)
+        yield {
+            "agent": agent.spec.label,
+            "trial": trial,
+            "episode": episode,
+            "steps": result.steps,
+            "reward": round(result.reward, 10),
+            "seconds": f"{result.seconds:.6f}",
+            "plan_seconds": f"{result.plan_seconds:.6f}",
+            "decisions": result.decisions,
+            "reached_goal": int(result.reached_goal),
+        }
+
+
+def run_experiment(experiment: Experiment, registry: Any, out: Path,
+                   progress: Progress | None = None) -> Path:
+    """Run every agent's trials; append each trial's rows to ``out/episodes.csv`` at once.
+
+    Rows are flushed after every trial, so an interrupted run keeps each finished trial.
+    """
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "experiment.json").write_text(
+        json.dumps(experiment.spec.model_dump(mode="json"), indent=2) + "\n", encoding="utf-8"
+    )
+    path = out / "episodes.csv"
+    with path.open("w", newline="", encoding="utf-8") as handle:
+        writer = csv.DictWriter(handle, fieldnames=COLUMNS)
+        writer.writeheader()
+        handle.flush()
+        for agent in experiment.agents:
+            for trial in range(experiment.spec.trials):
+                writer.writerows(list(run_trial(experiment, agent, trial, registry, progress)))
+                handle.flush()
+    return path
+
+
+@dataclass(frozen=True)
+class AgentSummary:
+    """An agent's final-episode performance, over trials."""
+
+    agent: str
+    trials: int
+    episodes: int
+    steps: MeanCI
+    reward: MeanCI
+    settled_ms: float  # median wall time per episode over the final episodes
+
+
+def read_rows(path: Path) -> list[dict[str, str]]:
+    with path.open(newline="", encoding="utf-8") as handle:
+        return list(csv.DictReader(handle))
+
+
+def summarize(rows: list[dict[str, str]], last: int) -> list[AgentSummary]:
+    """Per agent: mean steps and reward over each trial's final ``last`` episodes, with a 95%
+    confidence interval over trials (over episodes when there is one trial)."""
+    by_agent: dict[str, dict[int, list[dict[str, str]]]] = {}
+    for row in rows:
+        by_agent.setdefault(row["agent"], {}).setdefault(int(row["trial"]), []).append(row)
+    out = []
+    for agent, trials in by_agent.items():
+        finals = {t: sorted(r, key=lambda x: int(x["episode"]))[-last:] for t, r in trials.items()}
+        flat = [r for rs in finals.values() for r in rs]
+        if len(finals) > 1:
+            steps = mean_ci([float(np.mean([float(r["steps"]) for r in rs]))
+                             for rs in finals.values()])
+            reward = mean_ci([float(np.mean([float(r["reward"]) for r in rs]))
+                              for rs in finals.values()])
+        else:
+            steps = mean_ci([float(r["steps"]) for r in flat])
+            reward = mean_ci([float(r["reward"]) for r in flat])
+        settled = float(np.median([float(r["seconds"]) for r in flat])) * 1000
+        out.append(AgentSummary(agent, len(finals), min(last, len(flat)), steps, reward, settled))
+    return out
+
+
+def format_summary(summaries: list[AgentSummary], last: int) -> str:
+    lines = [f"mean over the final {last} episodes of each trial, 95% confidence intervals",
+             f"{'agent':<28} {'trials':>6} {'steps':>22} {'reward':>22} {'ms/episode':>11}"]
+    for s in summaries:
+        lines.append(f"{s.agent:<28} {s.trials:>6} {s.steps!s:>22} {s.reward!s:>22} "
+                     f"{s.settled_ms:>11.3f}")
+    return "\n".join(lines)

@@ -1,0 +1,565 @@
+"""The hierarchy expression language: parsed once, checked, compiled to closures.
+
+An expression is Python-like text (``taxi.x == d.x and not p.in_taxi``) parsed with
+:mod:`ast` and accepted only if every node is one of a small whitelist: literals, names of
+parameters, bound variables and object classes, attribute access on objects, comparisons,
+``and``/``or``/``not``, arithmetic, ``x if c else y``, the domain's helper functions, and the
+quantifiers ``all``/``any``/``count``/``sum``/``min``/``max`` over an object class
+(``all(passenger_at_goal(p) for p in passenger)``).  Nothing else parses: no imports, no
+attribute walks beyond the domain's attributes, no evaluation of raw text.
+
+Checking happens once at load time against the domain's classes (:func:`parse`); binding to a
+task (:meth:`Expr.bind`) resolves every object attribute to a constant (static objects) or a
+slot of the state tuple, so evaluating is a chain of small closures.
+"""
+
+from __future__ import annotations
+
+import ast
+import difflib
+import operator
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass
+from typing import Any
+
+from palm_framework.protocols import ClassSpec, HelperSpec, Task
+
+Compiled = Callable[[Any], Any]
+"""A bound expression: called with a ground state, returns a value."""
+
+VALUE_TYPES = ("int", "bool", "str", "float", "any")
+
+QUANTIFIERS = ("all", "any", "count", "sum", "min", "max", "tuple")
+BUILTINS = ("abs",)
+
+
+class ExpressionError(ValueError):
+    """An expression that does not parse or check; ``text`` and ``column`` point at it."""
+
+    def __init__(self, message: str, text: str, column: int | None = None) -> None:
+        self.message = message
+        self.text = text
+        self.column = column
+        where = f" (column {column + 1})" if column is not None else ""
+        super().__init__(f"{message}{where} in {text!r}")
+
+
+@dataclass(frozen=True)
+class Scope:
+    """What names an expression may use: the domain's vocabulary plus typed variables.
+
+    ``variables`` maps a parameter or loop variable to its type: an object class name or a
+    value type (``int``, ``bool``, ``str``...).
+    """
+
+    classes: Mapping[str, ClassSpec]
+    helpers: Mapping[str, HelperSpec]
+    variables: Mapping[str, str]
+
+    def with_variables(self, extra: Mapping[str, str]) -> Scope:
+        return Scope(self.classes, self.helpers, {**self.variables, **extra})
+
+
+# ----------------------------------------------------------------------------- nodes
+#
+# Each checked node knows its static type (a class name for object references, else a
+# value type) and binds to a closure given a task and the values of free variables.
+
+Env = Mapping[str, Any]
+
+
+class Expr:
+    """A checked expression, ready to bind to any task of its domain."""
+
+    type: str = "any"
+    text: str = ""
+
+    def bind(self, task: Task, env: Env) -> Compiled:
+        raise NotImplementedError
+
+    def constant(self, task: Task, env: Env) -> tuple[bool, Any]:
+        """``(True, value)`` when the value does not depend on the state."""
+        return False, None
+
+
+def _const(value: Any) -> Compiled:
+    return lambda _s: value
+
+
+@dataclass
+class Literal(Expr):
+    value: Any
+    type: str = "any"
+
+    def bind(self, task: Task, env: Env) -> Compiled:
+        return _const(self.value)
+
+    def constant(self, task: Task, env: Env) -> tuple[bool, Any]:
+        return True, self.value
+
+
+@dataclass
+class Variable(Expr):
+    """A parameter or loop variable; an object variable evaluates to the object's name."""
+
+    name: str
+    type: str = "any"
+
+    def bind(self, task: Task, env: Env) -> Compiled:
+        return _const(env[self.name])
+
+    def constant(self, task: Task, env: Env) -> tuple[bool, Any]:
+        return True, env[self.name]
+
+
+@dataclass
+class SingleObject(Expr):
+    """A class name used as an object: the class's only object (``taxi``, ``agent``)."""
+
+    cls: str
+    type: str = "any"
+
+    def _name(self, task: Task) -> str:
+        names = _objects_of(task, self.cls)
+        if len(names) != 1:
+            raise ExpressionError(
+                f"{self.cls!r} names a class with {len(names)} objects in this task, "
+                "so it cannot stand for one object",
+                self.text,
+            )
+        return names[0]
+
+    def bind(self, task: Task, env: Env) -> Compiled:
+        return _const(self._name(task))
+
+    def constant(self, task: Task, env: Env) -> tuple[bool, Any]:
+        return True, self._name(task)
+
+
+@dataclass
+class AttributeOf(Expr):
+    """``obj.attr``: a constant for static objects, a state slot for dynamic ones."""
+
+    base: Expr
+    attr: str
+    cls: str
+    type: str = "any"
+
+    def bind(self, task: Task, env: Env) -> Compiled:
+        static = task.static_objects.get(self.cls)
+        is_const, name = self.base.constant(task, env)
+        if static is not None:
+            if is_const:
+                return _const(_static_value(static, name, self.attr, self.text))
+            base = self.base.bind(task, env)
+            table = {obj: attrs[self.attr] for obj, attrs in static.items()}
+            return lambda s: table.get(base(s))
+        layout = task.layout
+        if is_const:
+            index = layout.index(name, self.attr)
+            return lambda s: s.values[index]
+        base = self.base.bind(task, env)
+        slots = {obj: layout.index(obj, self.attr) for obj in layout.objects.get(self.cls, ())}
+        return lambda s: s.values[slots[base(s)]]
+
+
+def _static_value(static: Mapping[str, Mapping[str, Any]], name: Any, attr: str, text: str) -> Any:
+    try:
+        return static[name][attr]
+    except KeyError:
+        raise ExpressionError(f"no static object {name!r} with attribute {attr!r}", text) from None
+
+
+def _objects_of(task: Task, cls: str) -> tuple[str, ...]:
+    static = task.static_objects.get(cls)
+    if static is not None:
+        return tuple(static)
+    return task.layout.objects.get(cls, ())
+
+
+_BINARY: dict[type, Callable[[Any, Any], Any]] = {
+    ast.Add: operator.add,
+    ast.Sub: operator.sub,
+    ast.Mult: operator.mul,
+    ast.Div: operator.truediv,
+    ast.FloorDiv: operator.floordiv,
+    ast.Mod: operator.mod,
+}
+_COMPARE: dict[type, Callable[[Any, Any], Any]] = {
+    ast.Eq: operator.eq,
+    ast.NotEq: operator.ne,
+    ast.Lt: operator.lt,
+    ast.LtE: operator.le,
+    ast.Gt: operator.gt,
+    ast.GtE: operator.ge,
+    ast.In: lambda a, b: a in b,
+    ast.NotIn: lambda a, b: a not in b,
+}
+
+
+@dataclass
+class Apply(Expr):
+    """A pure function of sub-expressions (operators, comparisons, builtins)."""
+
+    fn: Callable[..., Any]
+    args: tuple[Expr, ...]
+    type: str = "any"
+
+    def bind(self, task: Task, env: Env) -> Compiled:
+        consts = [a.constant(task, env) for a in self.args]
+        if all(c for c, _ in consts):
+            value = self.fn(*(v for _, v in consts))
+            return _const(value)
+        fn = self.fn
+        parts = [_const(v) if c else a.bind(task, env) for (c, v), a in zip(consts, self.args)]
+        if len(parts) == 1:
+            (a,) = parts
+            return lambda s: fn(a(s))
+        if len(parts) == 2:
+            a, b = parts
+            return lambda s: fn(a(s), b(s))
+        return lambda s: fn(*(p(s) for p in parts))
+
+    def constant(self, task: Task, env: Env) -> tuple[bool, Any]:
+        consts = [a.constant(task, env) for a in self.args]
+        if all(c for c, _ in consts):
+            return True, self.fn(*(v for _, v in consts))
+        return False, None
+
+
+@dataclass
+class Chain(Expr):
+    """Chained comparison ``a < b <= c`` (each operand evaluated once)."""
+
+    ops: tuple[Callable[[Any, Any], Any], ...]
+    operands: tuple[Expr, ...]
+    type: str = "bool"
+
+    def bind(self, task: Task, env: Env) -> Compiled:
+        parts = [o.bind(task, env) for o in self.operands]
+        ops = self.ops
+        if len(ops) == 1:
+            op, (a, b) = ops[0], parts
+            return lambda s: op(a(s), b(s))
+
+        def chain(s: Any) -> bool:
+            left = parts[0](s)
+            for op, part in zip(ops, parts[1:]):
+                right = part(s)
+                if not op(left, right):
+                    return False
+                left = right
+            return True
+
+        return chain
+
+
+@dataclass
+class Logic(Expr):
+    """``and`` / ``or`` with short-circuit; the value is a bool."""
+
+    is_and: bool
+    parts: tuple[Expr, ...]
+    type: str = "bool"
+
+    def bind(self, task: Task, env: Env) -> Compiled:
+        parts = tuple(p.bind(task, env) for p in self.parts)
+        if len(parts) == 2:
+            a, b = parts
+            if self.is_and:
+                return lambda s: bool(a(s) and b(s))
+            return lambda s: bool(a(s) or b(s))
+        if self.is_and:
+            return lambda s: all(p(s) for p in parts)
+        return lambda s: any(p(s) for p in parts)
+
+
+@dataclass
+class Choice(Expr):
+    """``then if cond else other``."""
+
+    cond: Expr
+    then: Expr
+    other: Expr
+    type: str = "any"
+
+    def bind(self, task: Task, env: Env) -> Compiled:
+        c, t, o = (e.bind(task, env) for e in (self.cond, self.then, self.other))
+        return lambda s: t(s) if c(s) else o(s)
+
+
+@dataclass
+class HelperCall(Expr):
+    """A domain helper, bound to the task and called as ``f(state, *args)``."""
+
+    name: str
+    args: tuple[Expr, ...]
+    type: str = "any"
+
+    def bind(self, task: Task, env: Env) -> Compiled:
+        fn = task.helper(self.name)
+        parts = [a.bind(task, env) for a in self.args]
+        if not parts:
+            return fn
+        if len(parts) == 1:
+            (a,) = parts
+            return lambda s: fn(s, a(s))
+        if len(parts) == 2:
+            a, b = parts
+            return lambda s: fn(s, a(s), b(s))
+        return lambda s: fn(s, *(p(s) for p in parts))
+
+
+_REDUCERS: dict[str, Callable[[list[Any]], Any]] = {
+    "all": all,
+    "any": any,
+    "count": lambda values: sum(1 for v in values if v),
+    "sum": sum,
+    "min": lambda values: min(values, default=None),
+    "max": lambda values: max(values, default=None),
+    "tuple": tuple,
+}
+
+
+@dataclass
+class Quantifier(Expr):
+    """``q(body for v in cls [if cond] ...)``: expanded over the task's objects at bind time."""
+
+    reducer: str
+    body: Expr
+    loops: tuple[tuple[str, str], ...]
+    conditions: tuple[tuple[Expr, ...], ...]
+    type: str = "any"
+
+    def bind(self, task: Task, env: Env) -> Compiled:
+        bodies: list[tuple[Compiled, tuple[Compiled, ...]]] = []
+        for bound in self._environments(task, env, 0):
+            conds = tuple(c.bind(task, bound) for level in self.conditions for c in level)
+            bodies.append((self.body.bind(task, bound), conds))
+        reduce = _REDUCERS[self.reducer]
+        if self.reducer in ("all", "any") and all(not c for _, c in bodies):
+            fns = tuple(b for b, _ in bodies)
+            if self.reducer == "all":
+                return lambda s: all(f(s) for f in fns)
+            return lambda s: any(f(s) for f in fns)
+        if all(not c for _, c in bodies):
+            fns = tuple(b for b, _ in bodies)
+            return lambda s: reduce([f(s) for f in fns])
+
+        def evaluate(s: Any) -> Any:
+            return reduce([b(s) for b, conds in bodies if all(c(s) for c in conds)])
+
+        return evaluate
+
+    def _environments(self, task: Task, env: Env, level: int):
+        if level == len(self.loops):
+            yield env
+            return
+        var, cls = self.loops[level]
+        for name in _objects_of(task, cls):
+            yield from self._environments(task, {**env, var: name}, level + 1)
+
+
+# ----------------------------------------------------------------------------- parser
+
+
+def parse(text: str, scope: Scope, expect: str | None = None) -> Expr:
+    """Parse and check ``text`` in ``scope``; raise :class:`ExpressionError` if it is bad.
+
+    ``expect="bool"`` rejects expressions that are clearly not predicates (an object, a
+    number literal).
+    """
+    if not isinstance(text, str) or not text.strip():
+        raise ExpressionError("an expression must be a non-empty string", str(text))
+    try:
+        tree = ast.parse(text.strip(), mode="eval")
+    except SyntaxError as err:
+        column = (err.offset - 1) if err.offset else None
+        raise ExpressionError(f"syntax error: {err.msg}", text, column) from None
+    expr = _Checker(text, scope).visit(tree.body)
+    if expect == "bool" and expr.type not in ("bool", "any"):
+        raise ExpressionError(f"expected a condition (true or false), got a {expr.type}", text)
+    return expr
+
+
+class _Checker:
+    def __init__(self, text: str, scope: Scope) -> None:
+        self.text = text
+        self.scope = scope
+
+    def fail(self, node: ast.AST, message: str) -> ExpressionError:
+        return ExpressionError(message, self.text, getattr(node, "col_offset", None))
+
+    def visit(self, node: ast.AST, scope: Scope | None = None) -> Expr:
+        saved = self.scope
+        if scope is not None:
+            self.scope = scope
+        try:
+            method = getattr(self, f"visit_{type(node).__name__}", None)
+            if method is None:
+                raise self.fail(node, f"{_describe(node)} is not allowed in hierarchy expressions")
+            expr = method(node)
+            expr.text = self.text
+            return expr
+        finally:
+            self.scope = saved
+
+    # literals and names -------------------------------------------------------------
+
+    def visit_Constant(self, node: ast.Constant) -> Expr:
+        value = node.value
+        if isinstance(value, bool):
+            return Literal(value, "bool")
+        if isinstance(value, int):
+            return Literal(value, "int")
+        if isinstance(value, float):
+            return Literal(value, "float")
+        if isinstance(value, str):
+            return Literal(value, "str")
+        if value is None:
+            return Literal(None, "any")
+        raise self.fail(node, f"the literal {value!r} is not allowed")
+
+    def visit_Name(self, node: ast.Name) -> Expr:
+        name = node.id
+        if name in self.scope.variables:
+            return Variable(name, self.scope.variables[name])
+        if name in self.scope.classes:
+            return SingleObject(name, name)
+        known = [*self.scope.variables, *self.scope.classes]
+        raise self.fail(node, f"unknown name {name!r}{_suggest(name, known)}")
+
+    def visit_Tuple(self, node: ast.Tuple) -> Expr:
+        return Apply(lambda *v: v, tuple(self.visit(e) for e in node.elts), "tuple")
+
+    visit_List = visit_Tuple
+
+    # attributes ----------------------------------------------------------------------
+
+    def visit_Attribute(self, node: ast.Attribute) -> Expr:
+        base = self.visit(node.value)
+        cls = self.scope.classes.get(base.type)
+        if cls is None:
+            raise self.fail(
+                node, f"{ast.unparse(node.value)!r} is a {base.type}, not an object, "
+                f"so it has no attribute {node.attr!r}"
+            )
+        if node.attr not in cls.attributes:
+            raise self.fail(
+                node,
+                f"class {cls.name!r} has no attribute {node.attr!r}"
+                f"{_suggest(node.attr, cls.attributes)}",
+            )
+        return AttributeOf(base, node.attr, cls.name, cls.attributes[node.attr])
+
+    # operators -----------------------------------------------------------------------
+
+    def visit_BoolOp(self, node: ast.BoolOp) -> Expr:
+        return Logic(isinstance(node.op, ast.And), tuple(self.visit(v) for v in node.values))
+
+    def visit_UnaryOp(self, node: ast.UnaryOp) -> Expr:
+        operand = self.visit(node.operand)
+        if isinstance(node.op, ast.Not):
+            return Apply(operator.not_, (operand,), "bool")
+        if isinstance(node.op, ast.USub):
+            return Apply(operator.neg, (operand,), operand.type)
+        if isinstance(node.op, ast.UAdd):
+            return operand
+        raise self.fail(node, f"the operator {_describe(node.op)} is not allowed")
+
+    def visit_BinOp(self, node: ast.BinOp) -> Expr:
+        fn = _BINARY.get(type(node.op))
+        if fn is None:
+            raise self.fail(node, f"the operator {_describe(node.op)} is not allowed")
+        left, right = self.visit(node.left), self.visit(node.right)
+        kind = "int" if left.type == right.type == "int" else "any"
+        return Apply(fn, (left, right), kind)
+
+    def visit_Compare(self, node: ast.Compare) -> Expr:
+        ops = []
+        for op in node.ops:
+            fn = _COMPARE.get(type(op))
+            if fn is None:
+                raise self.fail(node, f"the comparison {_describe(op)} is not allowed")
+            ops.append(fn)
+        operands = (self.visit(node.left), *(self.visit(c) for c in node.comparators))
+        return Chain(tuple(ops), operands)
+
+    def visit_IfExp(self, node: ast.IfExp) -> Expr:
+        then, other = self.visit(node.body), self.visit(node.orelse)
+        kind = then.type if then.type == other.type else "any"
+        return Choice(self.visit(node.test), then, other, kind)
+
+    # calls and quantifiers -------------------------------------------------------------
+
+    def visit_Call(self, node: ast.Call) -> Expr:
+        if not isinstance(node.func, ast.Name):
+            raise self.fail(node, "only the domain's helper functions and quantifiers can be called")
+        if node.keywords:
+            raise self.fail(node, "keyword arguments are not allowed")
+        name = node.func.id
+        if name in QUANTIFIERS and len(node.args) == 1 and isinstance(
+            node.args[0], ast.GeneratorExp | ast.ListComp
+        ):
+            return self._quantifier(name, node.args[0])
+        if name in QUANTIFIERS or name in BUILTINS:
+            if name in ("min", "max", "abs") and node.args:
+                args = tuple(self.visit(a) for a in node.args)
+                fn = {"min": min, "max": max, "abs": abs}[name]
+                return Apply(fn, args, args[0].type if name == "abs" else "any")
+            raise self.fail(
+                node, f"{name}() takes one generator, as in {name}(... for x in some_class)"
+            )
+        helper = self.scope.helpers.get(name)
+        if helper is None:
+            known = [*self.scope.helpers, *QUANTIFIERS, *BUILTINS]
+            raise self.fail(node, f"unknown function {name!r}{_suggest(name, known)}")
+        if len(node.args) != len(helper.params):
+            raise self.fail(
+                node,
+                f"{name}() takes {len(helper.params)} argument(s) "
+                f"({', '.join(helper.params)}), got {len(node.args)}",
+            )
+        return HelperCall(name, tuple(self.visit(a) for a in node.args), helper.returns)
+
+    def visit_ListComp(self, node: ast.ListComp) -> Expr:
+        return self._quantifier("tuple", node)
+
+    def _quantifier(self, reducer: str, node: ast.GeneratorExp | ast.ListComp) -> Expr:
+        loops: list[tuple[str, str]] = []
+        conditions: list[tuple[Expr, ...]] = []
+        scope = self.scope
+        for gen in node.generators:
+            if not isinstance(gen.target, ast.Name):
+                raise self.fail(gen.target, "a loop variable must be a single name")
+            if not isinstance(gen.iter, ast.Name) or gen.iter.id not in scope.classes:
+                raise self.fail(
+                    gen.iter,
+                    f"loops run over an object class; {ast.unparse(gen.iter)!r} is not one"
+                    f"{_suggest(ast.unparse(gen.iter), scope.classes)}",
+                )
+            if gen.is_async:
+                raise self.fail(gen, "async loops are not allowed")
+            scope = scope.with_variables({gen.target.id: gen.iter.id})
+            loops.append((gen.target.id, gen.iter.id))
+            conditions.append(tuple(self.visit(c, scope) for c in gen.ifs))
+        body = self.visit(node.elt, scope)
+        kind = {"all": "bool", "any": "bool", "count": "int", "tuple": "tuple"}.get(reducer, "any")
+        return Quantifier(reducer, body, tuple(loops), tuple(conditions), kind)
+
+
+def _describe(node: ast.AST) -> str:
+    names = {
+        "Lambda": "a lambda", "Subscript": "indexing", "Starred": "unpacking",
+        "Dict": "a dict", "Set": "a set", "JoinedStr": "an f-string", "NamedExpr": ":=",
+        "Await": "await", "Yield": "yield", "Pow": "'**'", "BitAnd": "'&'", "BitOr": "'|'",
+        "BitXor": "'^'", "LShift": "'<<'", "RShift": "'>>'", "Invert": "'~'", "Is": "'is'",
+        "IsNot": "'is not'", "MatMult": "'@'", "Slice": "a slice", "SetComp": "a set",
+        "DictComp": "a dict",
+    }
+    return names.get(type(node).__name__, type(node).__name__)
+
+
+def _suggest(name: str, known: Any) -> str:
+    close = difflib.get_close_matches(name, list(known), n=1)
+    return f"; did you mean {close[0]!r}?" if close else ""

@@ -1,0 +1,173 @@
+"""Grounding: a lifted subtask plus a task and argument values -> a runnable AMDP node.
+
+Grounding binds every expression of the subtask to the task once, so at run time the
+abstraction, the goal and failure tests and the applicable children are plain closure
+calls.  Grounded subtasks are created lazily, when a parent first offers them, and cached.
+"""
+
+from __future__ import annotations
+
+import itertools
+from collections.abc import Callable, Hashable, Iterator
+from dataclasses import dataclass
+from typing import Any
+
+from palm_framework.abstract_space import Ending
+from palm_framework.hierarchy.expressions import Compiled, Variable
+from palm_framework.hierarchy.loader import CheckedChild, CheckedSubtask, Hierarchy
+from palm_framework.protocols import Task
+from palm_framework.state import Action, State
+
+
+@dataclass(frozen=True)
+class ChildRef:
+    """A child offered at a state: its key in the parent's model and what it runs."""
+
+    key: Hashable
+    action: Action | None = None
+    subtask: GroundedSubtask | None = None
+
+    @property
+    def label(self) -> str:
+        return str(self.action) if self.action is not None else self.subtask.label  # type: ignore[union-attr]
+
+
+@dataclass
+class ChildOption:
+    """One expansion of a child spec (one combination of its loop variables)."""
+
+    spec: CheckedChild
+    env: dict[str, Any]
+    when: Compiled | None
+    args: tuple[Compiled, ...]
+    fixed: ChildRef | None  # when every argument is a constant
+    shared_positions: tuple[tuple[int, str], ...]
+
+
+class GroundedSubtask:
+    """A subtask with its parameters bound on one task."""
+
+    def __init__(self, grounder: Grounder, spec: CheckedSubtask, args: tuple[Any, ...]) -> None:
+        self.spec = spec
+        self.name = spec.name
+        self.args = args
+        self.label = f"{spec.name}({', '.join(map(str, args))})" if args else spec.name
+        task = grounder.task
+        env = {param: value for (param, _), value in zip(spec.params, args)}
+        self.env = env
+        self.model_key: Hashable = (
+            spec.name,
+            tuple(v for (p, _), v in zip(spec.params, args) if p not in spec.share_model_across),
+        )
+        self._goal = spec.goal.bind(task, env) if spec.goal is not None else task.is_terminal
+        self._failure = spec.failure.bind(task, env) if spec.failure is not None else None
+        if spec.features is None:
+            self.abstract: Callable[[State], Hashable] = _whole_state
+        else:
+            self.abstract = _tuple_of(tuple(e.bind(task, env) for _, e in spec.features))
+        self._grounder = grounder
+        self.options = list(self._expand(grounder, env))
+
+    def _expand(self, grounder: Grounder, env: dict[str, Any]) -> Iterator[ChildOption]:
+        task = grounder.task
+        shared = self.spec.share_model_across
+        for child in self.spec.children:
+            for bound in _loop_environments(task, child.loops, env):
+                args = tuple(e.bind(task, bound) for _, e in child.args)
+                consts = [e.constant(task, bound) for _, e in child.args]
+                positions = tuple(
+                    (i, e.name)
+                    for i, (_, e) in enumerate(child.args)
+                    if isinstance(e, Variable) and e.name in shared
+                )
+                option = ChildOption(
+                    child, bound, child.when.bind(task, bound) if child.when else None, args,
+                    None, positions,
+                )
+                if all(c for c, _ in consts):
+                    option.fixed = self._make_ref(option, tuple(v for _, v in consts))
+                yield option
+
+    def _make_ref(self, option: ChildOption, values: tuple[Any, ...]) -> ChildRef:
+        key_values = list(values)
+        for position, param in option.shared_positions:
+            key_values[position] = f"${param}"
+        key = (option.spec.task, tuple(key_values))
+        if option.spec.is_primitive:
+            return ChildRef(key, action=Action(option.spec.task, values))
+        return ChildRef(key, subtask=self._grounder.ground(option.spec.task, values))
+
+    def ending(self, state: State) -> Ending:
+        if self._goal(state):
+            return Ending.GOAL
+        if self._failure is not None and self._failure(state):
+            return Ending.FAILURE
+        return Ending.RUNNING
+
+    def children(self, state: State) -> list[ChildRef]:
+        """The children applicable in ``state``; a subtask already ended there is left out."""
+        out = []
+        for option in self.options:
+            if option.when is not None and not option.when(state):
+                continue
+            ref = option.fixed
+            if ref is None:
+                ref = self._make_ref(option, tuple(a(state) for a in option.args))
+            if ref.subtask is not None and ref.subtask.ending(state) is not Ending.RUNNING:
+                continue
+            out.append(ref)
+        return out
+
+    def __repr__(self) -> str:
+        return f"GroundedSubtask({self.label})"
+
+
+def _whole_state(state: State) -> Hashable:
+    return state.values
+
+
+def _tuple_of(parts: tuple[Compiled, ...]) -> Callable[[State], Hashable]:
+    if len(parts) == 1:
+        (a,) = parts
+        return lambda s: (a(s),)
+    if len(parts) == 2:
+        a, b = parts
+        return lambda s: (a(s), b(s))
+    return lambda s: tuple([p(s) for p in parts])
+
+
+def _loop_environments(
+    task: Task, loops: tuple[tuple[str, str], ...], env: dict[str, Any]
+) -> Iterator[dict[str, Any]]:
+    if not loops:
+        yield env
+        return
+    pools = []
+    for _, cls in loops:
+        static = task.static_objects.get(cls)
+        pools.append(tuple(static) if static is not None else task.layout.objects.get(cls, ()))
+    for combo in itertools.product(*pools):
+        yield {**env, **{var: name for (var, _), name in zip(loops, combo)}}
+
+
+class Grounder:
+    """Grounds a hierarchy on one task, creating each grounded subtask once."""
+
+    def __init__(self, hierarchy: Hierarchy, task: Task) -> None:
+        self.hierarchy = hierarchy
+        self.task = task
+        self._cache: dict[tuple[str, tuple[Any, ...]], GroundedSubtask] = {}
+        self.root = self.ground(hierarchy.root, ())
+
+    def ground(self, name: str, args: tuple[Any, ...]) -> GroundedSubtask:
+        key = (name, args)
+        found = self._cache.get(key)
+        if found is None:
+            found = GroundedSubtask(self, self.hierarchy.subtasks[name], args)
+            self._cache[key] = found
+        return found
+
+    @property
+    def grounded(self) -> list[GroundedSubtask]:
+        """Every subtask grounded so far, in order of creation."""
+        return list(self._cache.values())

@@ -1,0 +1,189 @@
+"""R-MAX with multi-time (SMDP) transitions: one subtask's model learned from counts.
+
+A pair (s, a) is unknown until it has been tried ``m`` times; until then the model promises
+the optimistic ``vmax`` in one step to an absorbing imagined state, which drives exploration.
+At ``m`` its empirical distribution over ``(s', k)`` with mean rewards becomes the model and is
+frozen (classic R-MAX), so the model, and any plan cached on its version, changes only when a
+pair becomes known or the abstract space grows.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Sequence
+from typing import Any
+
+from pydantic import BaseModel, Field
+
+from palm_framework.abstract_space import AbstractSpace
+from palm_framework.hookspecs import hookimpl
+from palm_framework.protocols import IMAGINED, LearnerContext, Outcome, PseudoRewards
+
+Pair = tuple[int, int]
+#: per (s', k): [count, summed reward]
+Tally = dict[tuple[int, int], list[float]]
+
+
+class RMaxSettings(BaseModel, extra="forbid"):
+    """How many tries make a pair known, and how optimistic an unknown pair is."""
+
+    m: int = Field(5, ge=1, description="Tries of a (state, action) pair before it is known.")
+    vmax: float | None = Field(
+        None,
+        description="Reward promised by an unknown pair; None means the goal pseudo-reward.",
+    )
+
+
+class RMaxModel:
+    """The :class:`~palm_framework.protocols.LearnedModel` an :class:`RMax` learner keeps.
+
+    ``version`` is the number of pairs made known (or loads) plus the space's version, so it
+    moves exactly when an outcome list or an applicability changes.
+    """
+
+    __slots__ = ("__weakref__", "_changes", "_known", "_max_seen", "_min_seen", "_unknown",
+                 "gamma", "rewards", "space", "vmax")
+
+    def __init__(
+        self, space: AbstractSpace, gamma: float, rewards: PseudoRewards, vmax: float
+    ) -> None:
+        self.space = space
+        self.gamma = gamma
+        self.rewards = rewards
+        self.vmax = vmax
+        self._unknown: tuple[Outcome, ...] = (Outcome(1.0, IMAGINED, vmax, 1),)
+        self._known: dict[Pair, tuple[Outcome, ...]] = {}
+        self._changes = 0
+        self._min_seen = math.inf
+        self._max_seen = -math.inf
+
+    @property
+    def version(self) -> int:
+        return self._changes + self.space.version
+
+    def actions(self, state: int) -> Sequence[int]:
+        return self.space.applicable[state]
+
+    def is_terminal(self, state: int) -> bool:
+        return self.space.is_terminal(state)
+
+    def outcomes(self, state: int, action: int) -> Sequence[Outcome]:
+        """The frozen outcome tuple of a known pair, else the shared imagined one."""
+        return self._known.get((state, action), self._unknown)
+
+    def reward_bounds(self) -> tuple[float, float]:
+        """Bounds over the pseudo-rewards, ``vmax`` and every reward the model carries."""
+        r = self.rewards
+        low = min(r.failure, r.step, 0.0, self._min_seen)
+        high = max(self.vmax, r.goal, self._max_seen)
+        return low, high
+
+    def _set_known(self, pair: Pair, tally: Tally) -> None:
+        """Freeze ``pair``'s empirical distribution as its outcome tuple."""
+        total = sum(c for c, _ in tally.values())
+        outs = tuple(
+            Outcome(c / total, s2, rsum / c, k) for (s2, k), (c, rsum) in sorted(tally.items())
+        )
+        for o in outs:
+            self._min_seen = min(self._min_seen, o.reward)
+            self._max_seen = max(self._max_seen, o.reward)
+        self._known[pair] = outs
+        self._changes += 1
+
+
+class RMax:
+    """R-MAX learner for one (possibly shared) subtask model; see the module docstring."""
+
+    Settings = RMaxSettings
+
+    def __init__(self, settings: RMaxSettings, context: LearnerContext) -> None:
+        self.settings = settings
+        self.context = context
+        self.m = settings.m
+        vmax = context.rewards.goal if settings.vmax is None else settings.vmax
+        self._model = RMaxModel(context.space, context.gamma, context.rewards, vmax)
+        self._tries: dict[Pair, int] = {}
+        self._tally: dict[Pair, Tally] = {}
+
+    @property
+    def model(self) -> RMaxModel:
+        return self._model
+
+    def update(self, state: int, action: int, next_state: int, reward: float, k: int) -> bool:
+        """Count one transition of an unknown pair; return whether it was already known."""
+        pair = (state, action)
+        if pair in self._model._known:
+            return True
+        if k < 1:
+            raise ValueError(f"a transition lasts k >= 1 primitive steps, got k={k}")
+        if next_state < 0:
+            raise ValueError(f"next_state must be a real state id, got {next_state}")
+        tally = self._tally.setdefault(pair, {})
+        cell = tally.setdefault((next_state, int(k)), [0, 0.0])
+        cell[0] += 1
+        cell[1] += float(reward)
+        n = self._tries[pair] = self._tries.get(pair, 0) + 1
+        if n >= self.m:
+            self._model._set_known(pair, tally)
+        return False
+
+    def is_known(self, state: int, action: int) -> bool:
+        return (state, action) in self._model._known
+
+    def known_pairs(self) -> int:
+        """How many pairs are known."""
+        return len(self._model._known)
+
+    def tries(self, state: int, action: int) -> int:
+        """How many transitions of ``(state, action)`` were counted (at most ``m``)."""
+        return self._tries.get((state, action), 0)
+
+    def export_counts(self) -> dict[str, Any]:
+        """Every pair's counts in JSON-able form (state and action ids of this space)."""
+        pairs = []
+        for (s, a), tally in sorted(self._tally.items()):
+            pairs.append({
+                "state": s,
+                "action": a,
+                "n": self._tries[(s, a)],
+                "outcomes": [
+                    {"next": s2, "k": k, "count": int(c), "reward_sum": rsum}
+                    for (s2, k), (c, rsum) in sorted(tally.items())
+                ],
+            })
+        return {"format": "rmax-counts/1", "m": self.m, "vmax": self._model.vmax,
+                "pairs": pairs}
+
+    def load_counts(self, data: dict[str, Any]) -> None:
+        """Replace all counts by exported ones; pairs with ``n >= m`` (this learner's) are known.
+
+        ``m`` and ``vmax`` stored in ``data`` are informational: this learner's settings rule.
+        """
+        if data.get("format") != "rmax-counts/1":
+            raise ValueError(f"not R-MAX counts: format {data.get('format')!r}")
+        tries: dict[Pair, int] = {}
+        tallies: dict[Pair, Tally] = {}
+        for entry in data["pairs"]:
+            pair = (int(entry["state"]), int(entry["action"]))
+            tally: Tally = {}
+            for o in entry["outcomes"]:
+                tally[(int(o["next"]), int(o["k"]))] = [int(o["count"]), float(o["reward_sum"])]
+            n = int(entry["n"])
+            if n != sum(c for c, _ in tally.values()) or n < 1:
+                raise ValueError(f"pair {pair}: n={n} disagrees with its outcome counts")
+            tries[pair] = n
+            tallies[pair] = tally
+        model = self._model
+        self._tries, self._tally = tries, tallies
+        model._known.clear()
+        model._min_seen, model._max_seen = math.inf, -math.inf
+        for pair, tally in sorted(tallies.items()):
+            if tries[pair] >= self.m:
+                model._set_known(pair, tally)
+        model._changes += 1
+
+
+@hookimpl
+def register_learners(register: Callable[[str, Any], None]) -> None:
+    """Offer R-MAX as the learner ``rmax``."""
+    register("rmax", RMax)

@@ -1,0 +1,194 @@
+"""The contracts between the core and its plugins.
+
+Domains, planners and model learners are plugins; the core knows them only through these
+protocols.  Planners and learners speak of abstract states and actions as small integers
+interned by an :class:`~palm_framework.abstract_space.AbstractSpace`, so a model is a set of
+growing arrays and a plan can be cached per model version.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass, field
+from typing import Any, ClassVar, NamedTuple, Protocol, runtime_checkable
+
+import numpy as np
+from pydantic import BaseModel
+
+from palm_framework.abstract_space import AbstractSpace
+from palm_framework.state import Action, State, StateLayout
+
+#: The ``next`` of an outcome that leads to R-MAX's imagined absorbing state (value 0).
+IMAGINED = -1
+
+
+class Outcome(NamedTuple):
+    """One multi-time outcome of taking an action: ``P``, next state id, reward, duration."""
+
+    probability: float
+    next_state: int
+    reward: float
+    k: int
+
+
+# --------------------------------------------------------------------------- domains
+
+
+@dataclass(frozen=True)
+class ClassSpec:
+    """An object class: its attributes (name -> type name) and whether it lives in the state.
+
+    Static classes (Taxi's depots, Cleanup's rooms) belong to the task, not to the state.
+    An attribute type is ``int``, ``bool``, ``str`` or the name of another class whose
+    objects the attribute names (e.g. a passenger's goal names a depot).
+    """
+
+    name: str
+    attributes: Mapping[str, str]
+    static: bool = False
+    doc: str = ""
+
+
+@dataclass(frozen=True)
+class PrimitiveSpec:
+    """A primitive action schema: its name and the classes of its object parameters."""
+
+    name: str
+    params: tuple[str, ...] = ()
+    doc: str = ""
+
+
+@dataclass(frozen=True)
+class HelperSpec:
+    """A function a domain lends to hierarchy expressions; ``params`` name its arguments."""
+
+    name: str
+    params: tuple[str, ...]
+    doc: str = ""
+    returns: str = "any"
+
+
+@runtime_checkable
+class Task(Protocol):
+    """One MDP of a domain.  Pure: stepping takes the state and a random generator."""
+
+    domain: str
+    layout: StateLayout
+    #: static objects: class -> object name -> attribute -> value
+    static_objects: Mapping[str, Mapping[str, Mapping[str, Any]]]
+    #: the per-episode cap on primitive steps
+    step_cap: int
+
+    def initial_state(self) -> State: ...
+
+    def actions(self, state: State) -> Sequence[Action]:
+        """Every primitive action the agent may take in ``state``."""
+        ...
+
+    def step(
+        self, state: State, action: Action, rng: np.random.Generator
+    ) -> tuple[State, float, bool]:
+        """Sample ``(next state, reward, terminal)``."""
+        ...
+
+    def transitions(self, state: State, action: Action) -> Sequence[tuple[float, State, float]]:
+        """The exact distribution ``[(probability, next state, reward), ...]``."""
+        ...
+
+    def is_terminal(self, state: State) -> bool: ...
+
+    def render(self, state: State) -> str: ...
+
+    def helper(self, name: str) -> Callable[..., Any]:
+        """The helper ``name`` bound to this task, called as ``f(state, *args)``."""
+        ...
+
+
+@runtime_checkable
+class Domain(Protocol):
+    """A family of tasks: object classes, primitives, helpers, and a task sampler."""
+
+    name: str
+    Options: ClassVar[type[BaseModel]]
+    classes: Mapping[str, ClassSpec]
+    primitives: Mapping[str, PrimitiveSpec]
+    helpers: Mapping[str, HelperSpec]
+
+    def sample_task(self, options: BaseModel, rng: np.random.Generator) -> Task: ...
+
+
+# --------------------------------------------------------------------------- models
+
+
+@runtime_checkable
+class LearnedModel(Protocol):
+    """What a planner plans on: an SMDP over interned abstract states.
+
+    ``version`` changes exactly when any transition, reward or applicability changes, so a
+    planner may cache its plan per version.  Terminal states (goal or failure of the
+    subtask) and the imagined state have value 0; their reward comes on the way in.
+    """
+
+    version: int
+    gamma: float
+
+    def actions(self, state: int) -> Sequence[int]: ...
+
+    def outcomes(self, state: int, action: int) -> Sequence[Outcome]: ...
+
+    def is_terminal(self, state: int) -> bool: ...
+
+    def reward_bounds(self) -> tuple[float, float]:
+        """The smallest and largest reward a transition can carry."""
+        ...
+
+
+@dataclass(frozen=True)
+class PseudoRewards:
+    """A subtask's pseudo-reward: on reaching its goal, its failure, and on any other step."""
+
+    goal: float = 10.0
+    failure: float = -10.0
+    step: float = 0.0
+
+
+@dataclass
+class LearnerContext:
+    """What a learner is built with for one (possibly shared) subtask model."""
+
+    space: AbstractSpace
+    gamma: float
+    rewards: PseudoRewards
+    rng: np.random.Generator
+    label: str = ""
+    extra: dict[str, Any] = field(default_factory=dict)
+
+
+@runtime_checkable
+class ModelLearner(Protocol):
+    """Learns one subtask's model from ``(s, a, s', r, k)`` and says what it knows (KWIK)."""
+
+    Settings: ClassVar[type[BaseModel]]
+
+    @property
+    def model(self) -> LearnedModel: ...
+
+    def update(self, state: int, action: int, next_state: int, reward: float, k: int) -> bool:
+        """Record one transition; return whether the pair was already known before it."""
+        ...
+
+    def is_known(self, state: int, action: int) -> bool: ...
+
+
+@runtime_checkable
+class Planner(Protocol):
+    """Chooses an action at an abstract state under a learned model."""
+
+    Settings: ClassVar[type[BaseModel]]
+
+    def plan(self, model: LearnedModel, state: int) -> int: ...
+
+
+#: How plugins build planners and learners: ``Cls(settings, rng)`` and ``Cls(settings, ctx)``.
+PlannerFactory = Callable[[BaseModel, np.random.Generator], Planner]
+LearnerFactory = Callable[[BaseModel, LearnerContext], ModelLearner]
