@@ -25,8 +25,15 @@ class AbstractSpace:
     ``version`` changes whenever a state is added or a state's applicable actions change.
     """
 
-    __slots__ = ("_action_ids", "_state_ids", "action_keys", "applicable", "endings",
-                 "state_keys", "version")
+    __slots__ = (
+        "_action_ids",
+        "_state_ids",
+        "action_keys",
+        "applicable",
+        "endings",
+        "state_keys",
+        "version",
+    )
 
     def __init__(self) -> None:
         self._state_ids: dict[Hashable, int] = {}

@@ -38,13 +38,18 @@ def _parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="palm", description="Planning with Abstract Learned Models (PALM)."
     )
-    parser.add_argument("--strict", action="store_true",
-                        help="treat a plugin that fails to load as an error")
+    parser.add_argument(
+        "--strict", action="store_true", help="treat a plugin that fails to load as an error"
+    )
     sub = parser.add_subparsers(dest="command", required=True)
 
     run = sub.add_parser("run", help="run an experiment file or a built-in preset")
-    run.add_argument("experiment", nargs="?", default=DEFAULT_EXPERIMENT,
-                     help=f"experiment file or preset name (default {DEFAULT_EXPERIMENT})")
+    run.add_argument(
+        "experiment",
+        nargs="?",
+        default=DEFAULT_EXPERIMENT,
+        help=f"experiment file or preset name (default {DEFAULT_EXPERIMENT})",
+    )
     run.add_argument("--trials", type=int, help="override the number of trials")
     run.add_argument("--episodes", type=int, help="override the episodes per trial")
     run.add_argument("--seed", type=int, help="override the seed")
@@ -58,8 +63,7 @@ def _parser() -> argparse.ArgumentParser:
     validate.set_defaults(handler=_cmd_validate)
 
     schema = sub.add_parser("schema", help="print the JSON Schema of a file kind")
-    schema.add_argument("kind", nargs="?", default="hierarchy",
-                        choices=["hierarchy", "experiment"])
+    schema.add_argument("kind", nargs="?", default="hierarchy", choices=["hierarchy", "experiment"])
     schema.set_defaults(handler=_cmd_schema)
 
     plugins = sub.add_parser("plugins", help="list plugins, what they register, settings")
@@ -76,14 +80,14 @@ def _parser() -> argparse.ArgumentParser:
     play = sub.add_parser("play", help="render one episode of an agent step by step")
     play.add_argument("experiment", nargs="?", default=DEFAULT_EXPERIMENT)
     play.add_argument("--agent", help="agent label (default the first)")
-    play.add_argument("--train", type=int, default=0,
-                      help="episodes to learn silently before the one shown")
+    play.add_argument(
+        "--train", type=int, default=0, help="episodes to learn silently before the one shown"
+    )
     play.add_argument("--seed", type=int, help="override the seed")
     play.add_argument("--max-steps", type=int, default=200, help="steps shown at most")
     play.set_defaults(handler=_cmd_play)
 
-    optimum = sub.add_parser("optimum",
-                             help="exact optimal expected steps: flat and per hierarchy")
+    optimum = sub.add_parser("optimum", help="exact optimal expected steps: flat and per hierarchy")
     optimum.add_argument("experiment", nargs="?", default=DEFAULT_EXPERIMENT)
     optimum.add_argument("--trial", type=int, default=0, help="whose task (default 0)")
     optimum.set_defaults(handler=_cmd_optimum)
@@ -91,8 +95,13 @@ def _parser() -> argparse.ArgumentParser:
 
 
 def _task_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--option", action="append", default=[], metavar="KEY=VALUE",
-                        help="a domain option (JSON value), e.g. --option passengers=2")
+    parser.add_argument(
+        "--option",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="a domain option (JSON value), e.g. --option passengers=2",
+    )
     parser.add_argument("--seed", type=int, default=0, help="seed of the task drawn")
 
 
@@ -128,18 +137,30 @@ def _cmd_run(args: argparse.Namespace) -> int:
     agents = args.agents.split(",") if args.agents else None
     experiment = load_experiment(args.experiment, registry, agents)
     spec = experiment.spec
-    changes = {k: v for k, v in (("trials", args.trials), ("episodes", args.episodes),
-                                 ("seed", args.seed)) if v is not None}
+    changes = {
+        k: v
+        for k, v in (("trials", args.trials), ("episodes", args.episodes), ("seed", args.seed))
+        if v is not None
+    }
     for key, value in changes.items():
         if value < (0 if key == "seed" else 1):
-            raise ProblemsError([Problem("command line", f"--{key}",
-                                         "must be at least " + ("0" if key == "seed" else "1"),
-                                         str(value))])
+            raise ProblemsError(
+                [
+                    Problem(
+                        "command line",
+                        f"--{key}",
+                        "must be at least " + ("0" if key == "seed" else "1"),
+                        str(value),
+                    )
+                ]
+            )
     spec = spec.model_copy(update=changes)
     experiment.spec = spec
     out = args.out or Path("runs") / f"{spec.name}-{time.strftime('%Y%m%d-%H%M%S')}"
-    print(f"{spec.name}: {len(experiment.agents)} agent(s) x {spec.trials} trial(s) x "
-          f"{spec.episodes} episodes, seed {spec.seed} -> {out}")
+    print(
+        f"{spec.name}: {len(experiment.agents)} agent(s) x {spec.trials} trial(s) x "
+        f"{spec.episodes} episodes, seed {spec.seed} -> {out}"
+    )
     progress = None if args.quiet else _progress_printer(spec.episodes)
     path = run_experiment(experiment, registry, out, progress)
     last = min(spec.summary_episodes, spec.episodes)
@@ -153,8 +174,11 @@ def _progress_printer(episodes: int):
 
     def progress(agent: str, trial: int, episode: int, result: Any) -> None:
         if episode == episodes:
-            print(f"  {agent} trial {trial}: last episode {result.steps} steps, "
-                  f"{time.perf_counter() - started:.1f} s so far", file=sys.stderr)
+            print(
+                f"  {agent} trial {trial}: last episode {result.steps} steps, "
+                f"{time.perf_counter() - started:.1f} s so far",
+                file=sys.stderr,
+            )
 
     return progress
 
@@ -218,8 +242,7 @@ def _task_from_options(domain: Any, options: list[str], seed: int) -> Any:
     for item in options:
         key, sep, raw = item.partition("=")
         if not sep:
-            raise ProblemsError([Problem("command line", "--option",
-                                         "expected KEY=VALUE", item)])
+            raise ProblemsError([Problem("command line", "--option", "expected KEY=VALUE", item)])
         try:
             values[key] = json.loads(raw)
         except json.JSONDecodeError:
@@ -247,8 +270,7 @@ def _cmd_play(args: argparse.Namespace) -> int:
     from palm_framework.experiments.runner import make_agent, trial_task
 
     registry = _registry(args)
-    experiment = load_experiment(args.experiment, registry,
-                                 [args.agent] if args.agent else None)
+    experiment = load_experiment(args.experiment, registry, [args.agent] if args.agent else None)
     if args.seed is not None:
         experiment.spec = experiment.spec.model_copy(update={"seed": args.seed})
     agent = experiment.agents[0]
@@ -271,8 +293,10 @@ def _cmd_play(args: argparse.Namespace) -> int:
     result = palm.run_episode(env_rng)
     if shown > args.max_steps:
         print(f"... {shown - args.max_steps} more steps not shown")
-    print(f"episode: {result.steps} steps, reward {result.reward:+.3f}, "
-          f"{'goal reached' if result.reached_goal else 'goal not reached'}")
+    print(
+        f"episode: {result.steps} steps, reward {result.reward:+.3f}, "
+        f"{'goal reached' if result.reached_goal else 'goal not reached'}"
+    )
     return 0
 
 

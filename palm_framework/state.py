@@ -39,9 +39,7 @@ class StateLayout:
         attributes: Mapping[str, Sequence[str]],
     ) -> None:
         self.objects: dict[str, tuple[str, ...]] = {c: tuple(o) for c, o in objects.items()}
-        self.attributes: dict[str, tuple[str, ...]] = {
-            c: tuple(a) for c, a in attributes.items()
-        }
+        self.attributes: dict[str, tuple[str, ...]] = {c: tuple(a) for c, a in attributes.items()}
         self.object_class: dict[str, str] = {}
         self._index: dict[tuple[str, str], int] = {}
         slot = 0

@@ -25,8 +25,7 @@ class TableModel:
         gamma: float = 0.95,
         as_lists: bool = False,
     ) -> None:
-        self.table: Table = {s: {a: tuple(o) for a, o in acts.items()}
-                             for s, acts in table.items()}
+        self.table: Table = {s: {a: tuple(o) for a, o in acts.items()} for s, acts in table.items()}
         self.terminal = set(terminal)
         self.gamma = gamma
         self.version = 0
@@ -45,8 +44,7 @@ class TableModel:
         return state in self.terminal
 
     def reward_bounds(self) -> tuple[float, float]:
-        rewards = [o.reward for acts in self.table.values() for outs in acts.values()
-                   for o in outs]
+        rewards = [o.reward for acts in self.table.values() for outs in acts.values() for o in outs]
         return min([0.0, *rewards]), max([0.0, *rewards])
 
     def set_outcomes(self, state: int, action: int, outcomes: Sequence[Outcome]) -> None:
@@ -137,8 +135,10 @@ def exact_solution(
         for s in live:
             r_vec[pos[s]], p_mat[pos[s]] = backup(s, policy[s], v)
         v = np.linalg.solve(np.eye(n) - p_mat, r_vec)
-        q = {s: {a: (lambda rr: rr[0] + rr[1] @ v)(backup(s, a, v)) for a in model.actions(s)}
-             for s in live}
+        q = {
+            s: {a: (lambda rr: rr[0] + rr[1] @ v)(backup(s, a, v)) for a in model.actions(s)}
+            for s in live
+        }
         stable = True
         for s in live:
             best = max(q[s], key=q[s].__getitem__)

@@ -5,9 +5,11 @@ from __future__ import annotations
 import json
 
 import numpy as np
+import pluggy
 import pytest
 from pydantic import ValidationError
 
+from palm_framework import hookspecs
 from palm_framework.abstract_space import AbstractSpace, Ending
 from palm_framework.learners import rmax as rmax_module
 from palm_framework.learners.rmax import RMax, RMaxSettings
@@ -31,10 +33,12 @@ def make_space(n: int = 4, actions: tuple[int, ...] = (0, 1)) -> AbstractSpace:
     return space
 
 
-def make_rmax(m: int = 3, vmax: float | None = None, space: AbstractSpace | None = None,
-              gamma: float = 0.95) -> RMax:
-    ctx = LearnerContext(space=space or make_space(), gamma=gamma, rewards=REWARDS,
-                         rng=np.random.default_rng(0))
+def make_rmax(
+    m: int = 3, vmax: float | None = None, space: AbstractSpace | None = None, gamma: float = 0.95
+) -> RMax:
+    ctx = LearnerContext(
+        space=space or make_space(), gamma=gamma, rewards=REWARDS, rng=np.random.default_rng(0)
+    )
     return RMax(RMaxSettings(m=m, vmax=vmax), ctx)
 
 
@@ -47,8 +51,11 @@ def test_protocols_settings_and_registration() -> None:
     for bad in ({"m": 0}, {"M": 3}):
         with pytest.raises(ValidationError):
             RMaxSettings(**bad)
+    pm = pluggy.PluginManager(hookspecs.PROJECT)
+    pm.add_hookspecs(hookspecs)
+    pm.register(rmax_module)
     seen: dict[str, object] = {}
-    rmax_module.register_learners(lambda name, cls: seen.__setitem__(name, cls))
+    pm.hook.register_learners(register=seen.__setitem__)
     assert seen == {"rmax": RMax}
 
 
@@ -96,8 +103,16 @@ def test_m_of_one() -> None:
 
 def test_probabilities_are_count_ratios_with_durations_apart() -> None:
     learner = make_rmax(m=8)
-    data = [(1, 1, -1.0), (1, 1, -3.0), (1, 2, 5.0), (2, 1, 0.0),
-            (1, 1, -2.0), (1, 2, 7.0), (3, 4, 1.0), (1, 1, -2.0)]
+    data = [
+        (1, 1, -1.0),
+        (1, 1, -3.0),
+        (1, 2, 5.0),
+        (2, 1, 0.0),
+        (1, 1, -2.0),
+        (1, 2, 7.0),
+        (3, 4, 1.0),
+        (1, 1, -2.0),
+    ]
     for s2, k, r in data:
         learner.update(0, 1, s2, r, k)
     outs = {(o.next_state, o.k): o for o in learner.model.outcomes(0, 1)}
@@ -121,8 +136,10 @@ def test_known_pairs_are_frozen() -> None:
     for _ in range(5):
         assert learner.update(0, 0, 3, 100.0, 7) is True
     assert model.outcomes(0, 0) is frozen  # the very same object: built once, reused
-    assert {(o.next_state, o.probability, o.reward) for o in frozen} == {(1, 0.5, 1.0),
-                                                                         (2, 0.5, 3.0)}
+    assert {(o.next_state, o.probability, o.reward) for o in frozen} == {
+        (1, 0.5, 1.0),
+        (2, 0.5, 3.0),
+    }
     assert model.version == version and learner.tries(0, 0) == 2
 
 
@@ -190,17 +207,27 @@ def test_export_load_round_trip() -> None:
     copy.update(3, 0, 2, 0.75, 1)
     copy.update(3, 0, 2, 0.5, 1)
     assert copy.is_known(3, 0)
-    assert sorted(copy.model.outcomes(3, 0)) == [Outcome(pytest.approx(1 / 3), 1, 0.25, 1),
-                                                 Outcome(pytest.approx(2 / 3), 2, 0.625, 1)]
+    assert sorted(copy.model.outcomes(3, 0)) == [
+        Outcome(pytest.approx(1 / 3), 1, 0.25, 1),
+        Outcome(pytest.approx(2 / 3), 2, 0.625, 1),
+    ]
 
 
 def test_load_rejects_bad_data() -> None:
     learner = make_rmax()
     with pytest.raises(ValueError, match="format"):
         learner.load_counts({"pairs": []})
-    bad = {"format": "rmax-counts/1", "pairs": [
-        {"state": 0, "action": 0, "n": 3, "outcomes": [{"next": 1, "k": 1, "count": 2,
-                                                        "reward_sum": 0.0}]}]}
+    bad = {
+        "format": "rmax-counts/1",
+        "pairs": [
+            {
+                "state": 0,
+                "action": 0,
+                "n": 3,
+                "outcomes": [{"next": 1, "k": 1, "count": 2, "reward_sum": 0.0}],
+            }
+        ],
+    }
     with pytest.raises(ValueError, match="disagrees"):
         learner.load_counts(bad)
 

@@ -6,10 +6,12 @@ import gc
 from collections.abc import Sequence
 
 import numpy as np
+import pluggy
 import pytest
 from mdp_fixtures import TableModel, exact_solution, random_smdp, reachable
 from pydantic import ValidationError
 
+from palm_framework import hookspecs
 from palm_framework.planners import value_iteration as vi_module
 from palm_framework.planners.value_iteration import (
     STRONG_CACHE_SIZE,
@@ -29,8 +31,7 @@ def make_vi(seed: int = 0, settings: ValueIterationSettings = PRECISE) -> ValueI
 
 def chain(n: int, gamma: float = 0.9, goal: float = 10.0) -> TableModel:
     """0 -> 1 -> ... -> n (terminal, reward ``goal``); action 0 stays put with reward 0."""
-    table = {s: {0: [Outcome(1.0, s, 0.0, 1)], 1: [Outcome(1.0, s + 1, 0.0, 1)]}
-             for s in range(n)}
+    table = {s: {0: [Outcome(1.0, s, 0.0, 1)], 1: [Outcome(1.0, s + 1, 0.0, 1)]} for s in range(n)}
     table[n - 1][1] = [Outcome(1.0, n, goal, 1)]
     return TableModel(table, terminal=[n], gamma=gamma)
 
@@ -59,8 +60,9 @@ def test_values_match_exact_linear_solve(seed: int) -> None:
     assert set(q) == set(q_star)
     for s in q:
         assert set(q[s]) == set(q_star[s])
-        np.testing.assert_allclose([q[s][a] for a in q[s]], [q_star[s][a] for a in q[s]],
-                                   atol=1e-6, rtol=0)
+        np.testing.assert_allclose(
+            [q[s][a] for a in q[s]], [q_star[s][a] for a in q[s]], atol=1e-6, rtol=0
+        )
     for s in q_star:  # the greedy action is optimal at every reachable decision state
         a = vi.plan(model, s)
         assert q_star[s][a] >= max(q_star[s].values()) - 1e-6
@@ -113,8 +115,14 @@ def test_imagined_outcomes_drive_optimism() -> None:
 
 
 def test_multi_time_discount_applied_once() -> None:
-    model = TableModel({0: {0: [Outcome(0.5, 1, 2.0, 3), Outcome(0.5, 1, 2.0, 1)]},
-                        1: {0: [Outcome(1.0, 2, 4.0, 1)]}}, terminal=[2], gamma=0.5)
+    model = TableModel(
+        {
+            0: {0: [Outcome(0.5, 1, 2.0, 3), Outcome(0.5, 1, 2.0, 1)]},
+            1: {0: [Outcome(1.0, 2, 4.0, 1)]},
+        },
+        terminal=[2],
+        gamma=0.5,
+    )
     _, _, q = make_vi().solve(model, 0)
     assert q[0][0] == pytest.approx(2.0 + 0.5 * 0.125 * 4.0 + 0.5 * 0.5 * 4.0)
 
@@ -135,8 +143,9 @@ def test_max_sweeps_is_honoured_and_reported() -> None:
     vi = make_vi(settings=ValueIterationSettings(max_sweeps=4))
     vi.plan(model, 0)
     report = vi.last_report
-    assert report == PlanReport(states=31, sweeps=4, max_delta=report.max_delta,
-                                converged=False, cached=False)
+    assert report == PlanReport(
+        states=31, sweeps=4, max_delta=report.max_delta, converged=False, cached=False
+    )
     assert report.max_delta >= 1e-6
     vi = make_vi(settings=ValueIterationSettings())
     vi.plan(model, 0)
@@ -157,8 +166,16 @@ def test_warm_start_from_previous_values() -> None:
 
 
 def test_ties_are_broken_randomly_but_reproducibly() -> None:
-    model = TableModel({0: {3: [Outcome(1.0, 1, 1.0, 1)], 5: [Outcome(1.0, 1, 1.0 + 1e-12, 1)],
-                            7: [Outcome(1.0, 1, 0.5, 1)]}}, terminal=[1])
+    model = TableModel(
+        {
+            0: {
+                3: [Outcome(1.0, 1, 1.0, 1)],
+                5: [Outcome(1.0, 1, 1.0 + 1e-12, 1)],
+                7: [Outcome(1.0, 1, 0.5, 1)],
+            }
+        },
+        terminal=[1],
+    )
     picks = [make_vi(seed).plan(model, 0) for seed in range(40)]
     assert set(picks) == {3, 5}
     assert picks == [make_vi(seed).plan(model, 0) for seed in range(40)]
@@ -187,8 +204,9 @@ def test_plan_cache_reused_until_the_model_changes() -> None:
 
 
 def test_new_state_on_unchanged_version_extends_the_plan() -> None:
-    model = TableModel({0: {0: [Outcome(1.0, 1, 1.0, 1)]}, 5: {0: [Outcome(1.0, 6, 2.0, 1)]}},
-                       terminal=[1, 6])
+    model = TableModel(
+        {0: {0: [Outcome(1.0, 1, 1.0, 1)]}, 5: {0: [Outcome(1.0, 6, 2.0, 1)]}}, terminal=[1, 6]
+    )
     vi = make_vi()
     vi.plan(model, 0)
     assert vi.last_report.states == 2
@@ -227,9 +245,16 @@ def test_sparse_state_ids_give_the_same_answer() -> None:
         return s if s == IMAGINED else s + shift
 
     sparse = TableModel(
-        {move(s): {a: [o._replace(next_state=move(o.next_state)) for o in outs]
-                   for a, outs in acts.items()} for s, acts in dense.table.items()},
-        terminal=[move(s) for s in dense.terminal], gamma=dense.gamma)
+        {
+            move(s): {
+                a: [o._replace(next_state=move(o.next_state)) for o in outs]
+                for a, outs in acts.items()
+            }
+            for s, acts in dense.table.items()
+        },
+        terminal=[move(s) for s in dense.terminal],
+        gamma=dense.gamma,
+    )
     s1, v1, _ = make_vi().solve(dense, 0)
     s2, v2, _ = make_vi().solve(sparse, move(0))
     assert [move(s) for s in s1] == s2
@@ -303,7 +328,10 @@ class _NoWeakref:
         return self._inner.reward_bounds()
 
 
-def test_registers_itself() -> None:
+def test_registers_itself_through_pluggy() -> None:
+    pm = pluggy.PluginManager(hookspecs.PROJECT)
+    pm.add_hookspecs(hookspecs)
+    pm.register(vi_module)
     seen: dict[str, object] = {}
-    vi_module.register_planners(lambda name, cls: seen.__setitem__(name, cls))
+    pm.hook.register_planners(register=seen.__setitem__)
     assert seen == {"value_iteration": ValueIteration}

@@ -88,8 +88,8 @@ class PalmAgent:
         self.settings = settings or PalmSettings()
         self.grounder = Grounder(hierarchy, task)
         self.models: dict[Hashable, SubtaskModel] = {}
-        self._seeds = seed if isinstance(seed, np.random.SeedSequence) else (
-            np.random.SeedSequence(seed)
+        self._seeds = (
+            seed if isinstance(seed, np.random.SeedSequence) else (np.random.SeedSequence(seed))
         )
         self._cap = self.settings.step_cap or task.step_cap
         self._steps = 0
@@ -134,8 +134,14 @@ class PalmAgent:
             self._stack = [self.grounder.root.label]
             state, *_ = self._run(self.grounder.root, state)
         seconds = time.perf_counter() - start
-        return EpisodeResult(self._steps, self._reward, seconds, self._plan_seconds,
-                             self._decisions, self.task.is_terminal(state))
+        return EpisodeResult(
+            self._steps,
+            self._reward,
+            seconds,
+            self._plan_seconds,
+            self._decisions,
+            self.task.is_terminal(state),
+        )
 
     def _observe(
         self, node: GroundedSubtask, model: SubtaskModel, state: State
@@ -208,8 +214,9 @@ class PalmAgent:
         """Per model, the share of observed (state, action) pairs that are known."""
         out = {}
         for model in self.models.values():
-            pairs = [(s, a) for s in range(model.space.num_states)
-                     for a in model.space.applicable[s]]
+            pairs = [
+                (s, a) for s in range(model.space.num_states) for a in model.space.applicable[s]
+            ]
             known = sum(model.learner.is_known(s, a) for s, a in pairs)
             out[_label(model.key)] = known / len(pairs) if pairs else 1.0
         return out

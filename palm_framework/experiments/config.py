@@ -114,19 +114,28 @@ def resolve_experiment_path(name_or_path: str) -> Path:
     preset = PRESET_FOLDER / f"{name_or_path}.json"
     if preset.exists():
         return preset
-    raise ProblemsError([Problem(name_or_path, "", "no such experiment file or preset; presets: "
-                                 + ", ".join(preset_names()))])
+    raise ProblemsError(
+        [
+            Problem(
+                name_or_path,
+                "",
+                "no such experiment file or preset; presets: " + ", ".join(preset_names()),
+            )
+        ]
+    )
 
 
-def load_experiment(name_or_path: str, registry: Any, agents: list[str] | None = None
-                    ) -> Experiment:
+def load_experiment(
+    name_or_path: str, registry: Any, agents: list[str] | None = None
+) -> Experiment:
     """Load, validate and resolve an experiment file or preset; raise ProblemsError."""
     path = resolve_experiment_path(name_or_path)
     return check_experiment(read_json(path), str(path), registry, agents)
 
 
-def check_experiment(data: Any, file: str, registry: Any, agents: list[str] | None = None
-                     ) -> Experiment:
+def check_experiment(
+    data: Any, file: str, registry: Any, agents: list[str] | None = None
+) -> Experiment:
     try:
         spec = ExperimentSpec.model_validate(data)
     except ValidationError as err:
@@ -135,8 +144,7 @@ def check_experiment(data: Any, file: str, registry: Any, agents: list[str] | No
     try:
         domain = registry.domain(spec.domain)()
     except LookupError as err:
-        raise ProblemsError([Problem(file, "domain", str(err).strip("'\""), spec.domain)]
-                            ) from None
+        raise ProblemsError([Problem(file, "domain", str(err).strip("'\""), spec.domain)]) from None
     options = None
     try:
         options = domain.Options.model_validate(spec.options)
@@ -147,14 +155,20 @@ def check_experiment(data: Any, file: str, registry: Any, agents: list[str] | No
         known = {a.label for a in spec.agents}
         unknown = [a for a in agents if a not in known]
         if unknown:
-            problems.append(Problem(file, "agents", f"no agent labelled {', '.join(unknown)}; "
-                                    f"labels: {', '.join(sorted(known))}"))
+            problems.append(
+                Problem(
+                    file,
+                    "agents",
+                    f"no agent labelled {', '.join(unknown)}; labels: {', '.join(sorted(known))}",
+                )
+            )
         chosen = [(i, a) for i, a in chosen if a.label in agents]
     resolved = []
     for index, agent in chosen:
         try:
-            resolved.append(ResolvedAgent(agent, _agent_hierarchy(agent, index, file, registry,
-                                                                  spec.domain)))
+            resolved.append(
+                ResolvedAgent(agent, _agent_hierarchy(agent, index, file, registry, spec.domain))
+            )
         except ProblemsError as err:
             problems.extend(err.problems)
     if problems:
@@ -167,14 +181,26 @@ def _agent_hierarchy(
 ) -> Hierarchy:
     where = ["agents", index]
     if agent.kind != "palm":
-        raise ProblemsError([Problem(file, json_path([*where, "kind"]),
-                                     f"unknown agent kind {agent.kind!r}; known: palm",
-                                     agent.kind)])
+        raise ProblemsError(
+            [
+                Problem(
+                    file,
+                    json_path([*where, "kind"]),
+                    f"unknown agent kind {agent.kind!r}; known: palm",
+                    agent.kind,
+                )
+            ]
+        )
     try:
         path = resolve_hierarchy_path(agent.hierarchy, registry)
     except LookupError as err:
-        raise ProblemsError([Problem(file, json_path([*where, "hierarchy"]),
-                                     str(err).strip("'\""), agent.hierarchy)]) from None
+        raise ProblemsError(
+            [
+                Problem(
+                    file, json_path([*where, "hierarchy"]), str(err).strip("'\""), agent.hierarchy
+                )
+            ]
+        ) from None
     if not path.is_absolute() and not path.exists():
         beside = Path(file).parent / path
         path = beside if beside.exists() else path
@@ -183,13 +209,21 @@ def _agent_hierarchy(
     if isinstance(data, dict):
         data = apply_overrides(data, agent.overrides, problems, file, where)
         if data.get("domain") != domain:
-            problems.append(Problem(file, json_path([*where, "hierarchy"]),
-                                    f"the hierarchy is for domain {data.get('domain')!r}, "
-                                    f"the experiment for {domain!r}", agent.hierarchy))
+            problems.append(
+                Problem(
+                    file,
+                    json_path([*where, "hierarchy"]),
+                    f"the hierarchy is for domain {data.get('domain')!r}, "
+                    f"the experiment for {domain!r}",
+                    agent.hierarchy,
+                )
+            )
     if problems:
         raise ProblemsError(problems)
-    label = str(path) if not _has_overrides(agent) else (
-        f"{path} (with the overrides of agent {agent.label!r} in {file})"
+    label = (
+        str(path)
+        if not _has_overrides(agent)
+        else (f"{path} (with the overrides of agent {agent.label!r} in {file})")
     )
     return check_hierarchy(data, label, registry)
 
@@ -199,7 +233,10 @@ def _has_overrides(agent: AgentSpec) -> bool:
 
 
 def apply_overrides(
-    data: dict[str, Any], overrides: Overrides, problems: list[Problem], file: str,
+    data: dict[str, Any],
+    overrides: Overrides,
+    problems: list[Problem],
+    file: str,
     where: list[object],
 ) -> dict[str, Any]:
     """A copy of hierarchy JSON ``data`` with an agent's overrides merged in."""
@@ -212,9 +249,14 @@ def apply_overrides(
     subtasks = data.get("subtasks") if isinstance(data.get("subtasks"), dict) else {}
     for name, change in overrides.subtasks.items():
         if name not in subtasks or not isinstance(subtasks[name], dict):
-            problems.append(Problem(file, json_path([*where, "overrides", "subtasks", name]),
-                                    f"the hierarchy has no subtask {name!r}; it has "
-                                    f"{', '.join(subtasks)}", name))
+            problems.append(
+                Problem(
+                    file,
+                    json_path([*where, "overrides", "subtasks", name]),
+                    f"the hierarchy has no subtask {name!r}; it has {', '.join(subtasks)}",
+                    name,
+                )
+            )
             continue
         subtasks[name].update(change.model_dump(exclude_unset=True))
     return data

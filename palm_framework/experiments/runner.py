@@ -23,8 +23,17 @@ from palm_framework.experiments.config import Experiment, ResolvedAgent
 from palm_framework.experiments.stats import MeanCI, mean_ci
 from palm_framework.protocols import Task
 
-COLUMNS = ("agent", "trial", "episode", "steps", "reward", "seconds", "plan_seconds",
-           "decisions", "reached_goal")
+COLUMNS = (
+    "agent",
+    "trial",
+    "episode",
+    "steps",
+    "reward",
+    "seconds",
+    "plan_seconds",
+    "decisions",
+    "reached_goal",
+)
 
 Progress = Callable[[str, int, int, EpisodeResult], None]
 
@@ -39,20 +48,27 @@ def trial_task(experiment: Experiment, trial: int) -> Task:
     return experiment.domain.sample_task(experiment.options, rng)
 
 
-def make_agent(experiment: Experiment, agent: ResolvedAgent, task: Task, trial: int,
-               registry: Any) -> tuple[PalmAgent, np.random.Generator]:
+def make_agent(
+    experiment: Experiment, agent: ResolvedAgent, task: Task, trial: int, registry: Any
+) -> tuple[PalmAgent, np.random.Generator]:
     """A fresh agent for one trial, and the generator its environment steps draw from."""
     key = _label_key(agent.spec.label)
     seed = experiment.spec.seed
     env_rng = np.random.default_rng(np.random.SeedSequence([seed, trial, 1, key]))
     settings = PalmSettings(agent.spec.wait_for_children, agent.spec.step_cap)
-    palm = PalmAgent(agent.hierarchy, task, registry,
-                     np.random.SeedSequence([seed, trial, 2, key]), settings)
+    palm = PalmAgent(
+        agent.hierarchy, task, registry, np.random.SeedSequence([seed, trial, 2, key]), settings
+    )
     return palm, env_rng
 
 
-def run_trial(experiment: Experiment, agent: ResolvedAgent, trial: int, registry: Any,
-              progress: Progress | None = None) -> Iterator[dict[str, Any]]:
+def run_trial(
+    experiment: Experiment,
+    agent: ResolvedAgent,
+    trial: int,
+    registry: Any,
+    progress: Progress | None = None,
+) -> Iterator[dict[str, Any]]:
     """Yield one row per episode of ``agent`` in trial ``trial``."""
     task = trial_task(experiment, trial)
     palm, env_rng = make_agent(experiment, agent, task, trial, registry)
@@ -73,8 +89,9 @@ def run_trial(experiment: Experiment, agent: ResolvedAgent, trial: int, registry
         }
 
 
-def run_experiment(experiment: Experiment, registry: Any, out: Path,
-                   progress: Progress | None = None) -> Path:
+def run_experiment(
+    experiment: Experiment, registry: Any, out: Path, progress: Progress | None = None
+) -> Path:
     """Run every agent's trials; append each trial's rows to ``out/episodes.csv`` at once.
 
     Rows are flushed after every trial, so an interrupted run keeps each finished trial.
@@ -123,10 +140,12 @@ def summarize(rows: list[dict[str, str]], last: int) -> list[AgentSummary]:
         finals = {t: sorted(r, key=lambda x: int(x["episode"]))[-last:] for t, r in trials.items()}
         flat = [r for rs in finals.values() for r in rs]
         if len(finals) > 1:
-            steps = mean_ci([float(np.mean([float(r["steps"]) for r in rs]))
-                             for rs in finals.values()])
-            reward = mean_ci([float(np.mean([float(r["reward"]) for r in rs]))
-                              for rs in finals.values()])
+            steps = mean_ci(
+                [float(np.mean([float(r["steps"]) for r in rs])) for rs in finals.values()]
+            )
+            reward = mean_ci(
+                [float(np.mean([float(r["reward"]) for r in rs])) for rs in finals.values()]
+            )
         else:
             steps = mean_ci([float(r["steps"]) for r in flat])
             reward = mean_ci([float(r["reward"]) for r in flat])
@@ -136,9 +155,12 @@ def summarize(rows: list[dict[str, str]], last: int) -> list[AgentSummary]:
 
 
 def format_summary(summaries: list[AgentSummary], last: int) -> str:
-    lines = [f"mean over the final {last} episodes of each trial, 95% confidence intervals",
-             f"{'agent':<28} {'trials':>6} {'steps':>22} {'reward':>22} {'ms/episode':>11}"]
+    lines = [
+        f"mean over the final {last} episodes of each trial, 95% confidence intervals",
+        f"{'agent':<28} {'trials':>6} {'steps':>22} {'reward':>22} {'ms/episode':>11}",
+    ]
     for s in summaries:
-        lines.append(f"{s.agent:<28} {s.trials:>6} {s.steps!s:>22} {s.reward!s:>22} "
-                     f"{s.settled_ms:>11.3f}")
+        lines.append(
+            f"{s.agent:<28} {s.trials:>6} {s.steps!s:>22} {s.reward!s:>22} {s.settled_ms:>11.3f}"
+        )
     return "\n".join(lines)

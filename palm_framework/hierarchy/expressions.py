@@ -211,7 +211,10 @@ class Apply(Expr):
             value = self.fn(*(v for _, v in consts))
             return _const(value)
         fn = self.fn
-        parts = [_const(v) if c else a.bind(task, env) for (c, v), a in zip(consts, self.args)]
+        parts = [
+            _const(v) if c else a.bind(task, env)
+            for (c, v), a in zip(consts, self.args, strict=True)
+        ]
         if len(parts) == 1:
             (a,) = parts
             return lambda s: fn(a(s))
@@ -244,7 +247,7 @@ class Chain(Expr):
 
         def chain(s: Any) -> bool:
             left = parts[0](s)
-            for op, part in zip(ops, parts[1:]):
+            for op, part in zip(ops, parts[1:], strict=True):
                 right = part(s)
                 if not op(left, right):
                     return False
@@ -441,8 +444,9 @@ class _Checker:
         cls = self.scope.classes.get(base.type)
         if cls is None:
             raise self.fail(
-                node, f"{ast.unparse(node.value)!r} is a {base.type}, not an object, "
-                f"so it has no attribute {node.attr!r}"
+                node,
+                f"{ast.unparse(node.value)!r} is a {base.type}, not an object, "
+                f"so it has no attribute {node.attr!r}",
             )
         if node.attr not in cls.attributes:
             raise self.fail(
@@ -494,12 +498,16 @@ class _Checker:
 
     def visit_Call(self, node: ast.Call) -> Expr:
         if not isinstance(node.func, ast.Name):
-            raise self.fail(node, "only the domain's helper functions and quantifiers can be called")
+            raise self.fail(
+                node, "only the domain's helper functions and quantifiers can be called"
+            )
         if node.keywords:
             raise self.fail(node, "keyword arguments are not allowed")
         name = node.func.id
-        if name in QUANTIFIERS and len(node.args) == 1 and isinstance(
-            node.args[0], ast.GeneratorExp | ast.ListComp
+        if (
+            name in QUANTIFIERS
+            and len(node.args) == 1
+            and isinstance(node.args[0], ast.GeneratorExp | ast.ListComp)
         ):
             return self._quantifier(name, node.args[0])
         if name in QUANTIFIERS or name in BUILTINS:
@@ -550,11 +558,27 @@ class _Checker:
 
 def _describe(node: ast.AST) -> str:
     names = {
-        "Lambda": "a lambda", "Subscript": "indexing", "Starred": "unpacking",
-        "Dict": "a dict", "Set": "a set", "JoinedStr": "an f-string", "NamedExpr": ":=",
-        "Await": "await", "Yield": "yield", "Pow": "'**'", "BitAnd": "'&'", "BitOr": "'|'",
-        "BitXor": "'^'", "LShift": "'<<'", "RShift": "'>>'", "Invert": "'~'", "Is": "'is'",
-        "IsNot": "'is not'", "MatMult": "'@'", "Slice": "a slice", "SetComp": "a set",
+        "Lambda": "a lambda",
+        "Subscript": "indexing",
+        "Starred": "unpacking",
+        "Dict": "a dict",
+        "Set": "a set",
+        "JoinedStr": "an f-string",
+        "NamedExpr": ":=",
+        "Await": "await",
+        "Yield": "yield",
+        "Pow": "'**'",
+        "BitAnd": "'&'",
+        "BitOr": "'|'",
+        "BitXor": "'^'",
+        "LShift": "'<<'",
+        "RShift": "'>>'",
+        "Invert": "'~'",
+        "Is": "'is'",
+        "IsNot": "'is not'",
+        "MatMult": "'@'",
+        "Slice": "a slice",
+        "SetComp": "a set",
         "DictComp": "a dict",
     }
     return names.get(type(node).__name__, type(node).__name__)

@@ -27,14 +27,25 @@ def check_graph(spec: HierarchySpec, file: str, problems: list[Problem]) -> list
     cycles = list(nx.simple_cycles(graph.subgraph(subtasks)))
     for cycle in cycles:
         shown = " -> ".join([*cycle, cycle[0]])
-        problems.append(Problem(file, f"subtasks.{cycle[0]}.children",
-                                f"the subtask graph has a cycle: {shown}", shown))
+        problems.append(
+            Problem(
+                file,
+                f"subtasks.{cycle[0]}.children",
+                f"the subtask graph has a cycle: {shown}",
+                shown,
+            )
+        )
     if spec.root in graph:
         unused = sorted(set(subtasks) - {spec.root} - nx.descendants(graph, spec.root))
         for name in unused:
-            problems.append(Problem(file, f"subtasks.{name}",
-                                    f"subtask {name!r} is not reachable from the root "
-                                    f"{spec.root!r}", name))
+            problems.append(
+                Problem(
+                    file,
+                    f"subtasks.{name}",
+                    f"subtask {name!r} is not reachable from the root {spec.root!r}",
+                    name,
+                )
+            )
     if cycles:
         return []
     return list(reversed(list(nx.topological_sort(graph.subgraph(subtasks)))))

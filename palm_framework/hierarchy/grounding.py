@@ -53,11 +53,15 @@ class GroundedSubtask:
         self.args = args
         self.label = f"{spec.name}({', '.join(map(str, args))})" if args else spec.name
         task = grounder.task
-        env = {param: value for (param, _), value in zip(spec.params, args)}
+        env = {param: value for (param, _), value in zip(spec.params, args, strict=True)}
         self.env = env
         self.model_key: Hashable = (
             spec.name,
-            tuple(v for (p, _), v in zip(spec.params, args) if p not in spec.share_model_across),
+            tuple(
+                v
+                for (p, _), v in zip(spec.params, args, strict=True)
+                if p not in spec.share_model_across
+            ),
         )
         self._goal = spec.goal.bind(task, env) if spec.goal is not None else task.is_terminal
         self._failure = spec.failure.bind(task, env) if spec.failure is not None else None
@@ -81,8 +85,12 @@ class GroundedSubtask:
                     if isinstance(e, Variable) and e.name in shared
                 )
                 option = ChildOption(
-                    child, bound, child.when.bind(task, bound) if child.when else None, args,
-                    None, positions,
+                    child,
+                    bound,
+                    child.when.bind(task, bound) if child.when else None,
+                    args,
+                    None,
+                    positions,
                 )
                 if all(c for c, _ in consts):
                     option.fixed = self._make_ref(option, tuple(v for _, v in consts))
@@ -147,7 +155,7 @@ def _loop_environments(
         static = task.static_objects.get(cls)
         pools.append(tuple(static) if static is not None else task.layout.objects.get(cls, ()))
     for combo in itertools.product(*pools):
-        yield {**env, **{var: name for (var, _), name in zip(loops, combo)}}
+        yield {**env, **{var: name for (var, _), name in zip(loops, combo, strict=True)}}
 
 
 class Grounder:

@@ -100,8 +100,14 @@ def read_json(path: Path) -> Any:
     except json.JSONDecodeError as err:
         line = text.splitlines()[err.lineno - 1] if text.splitlines() else ""
         raise ProblemsError(
-            [Problem(file, f"line {err.lineno}, column {err.colno}",
-                     f"malformed JSON: {err.msg}", line.strip())]
+            [
+                Problem(
+                    file,
+                    f"line {err.lineno}, column {err.colno}",
+                    f"malformed JSON: {err.msg}",
+                    line.strip(),
+                )
+            ]
         ) from None
 
 
@@ -158,8 +164,9 @@ class _Checker:
         order = check_graph(spec, self.file, self.problems)
         if self.problems:
             raise ProblemsError(self.problems)
-        return Hierarchy(spec.name, spec.domain, domain, spec.root, subtasks, self.file, spec,
-                         order)
+        return Hierarchy(
+            spec.name, spec.domain, domain, spec.root, subtasks, self.file, spec, order
+        )
 
     # plugins --------------------------------------------------------------------------
 
@@ -190,14 +197,19 @@ class _Checker:
         before = len(self.problems)
         for param, kind in sub.params.items():
             if kind not in domain.classes and kind not in VALUE_TYPES:
-                self.problem([*path, "params", param],
-                             f"unknown parameter type {kind!r}; use an object class "
-                             f"({', '.join(domain.classes)}) or one of {', '.join(VALUE_TYPES)}",
-                             kind)
+                self.problem(
+                    [*path, "params", param],
+                    f"unknown parameter type {kind!r}; use an object class "
+                    f"({', '.join(domain.classes)}) or one of {', '.join(VALUE_TYPES)}",
+                    kind,
+                )
         for param in sub.share_model_across:
             if param not in sub.params:
-                self.problem([*path, "share_model_across"],
-                             f"{param!r} is not a parameter of {name!r}", param)
+                self.problem(
+                    [*path, "share_model_across"],
+                    f"{param!r} is not a parameter of {name!r}",
+                    param,
+                )
         scope = Scope(domain.classes, domain.helpers, dict(sub.params))
         goal = self.expr(sub.goal, scope, [*path, "goal"], "bool")
         if sub.goal is None and name != self.spec.root:
@@ -206,8 +218,10 @@ class _Checker:
         features = None
         if sub.state != "*":
             if not sub.state:
-                self.problem([*path, "state"], 'the abstraction keeps no feature; use "*" for '
-                             "the whole ground state")
+                self.problem(
+                    [*path, "state"],
+                    'the abstraction keeps no feature; use "*" for the whole ground state',
+                )
             features = tuple(
                 (feature, self.expr(text, scope, [*path, "state", feature]))
                 for feature, text in sub.state.items()
@@ -218,11 +232,13 @@ class _Checker:
         )
         planner = (
             self.plugin("planner", sub.planner, [*path, "planner"])
-            if sub.planner else default_planner
+            if sub.planner
+            else default_planner
         )
         learner = (
             self.plugin("learner", sub.learner, [*path, "learner"])
-            if sub.learner else default_learner
+            if sub.learner
+            else default_learner
         )
         if len(self.problems) > before or planner is None or learner is None:
             return None
@@ -249,11 +265,17 @@ class _Checker:
         loops = []
         for var, cls in child.for_.items():
             if cls not in domain.classes:
-                self.problem([*path, "for", var], f"unknown object class {cls!r}; known: "
-                             f"{', '.join(domain.classes)}", cls)
+                self.problem(
+                    [*path, "for", var],
+                    f"unknown object class {cls!r}; known: {', '.join(domain.classes)}",
+                    cls,
+                )
             elif var in scope.variables:
-                self.problem([*path, "for", var],
-                             f"loop variable {var!r} hides a parameter of the same name", var)
+                self.problem(
+                    [*path, "for", var],
+                    f"loop variable {var!r} hides a parameter of the same name",
+                    var,
+                )
             else:
                 loops.append((var, cls))
         inner = scope.with_variables(dict(loops))
@@ -261,20 +283,29 @@ class _Checker:
         target_params = self.child_params(domain, child.task)
         if target_params is None:
             known = sorted({*self.spec.subtasks, *domain.primitives})
-            self.problem([*path, "task"],
-                         f"{child.task!r} is neither a subtask of this file nor a primitive "
-                         f"of {domain.name!r}; known: {', '.join(known)}", child.task)
+            self.problem(
+                [*path, "task"],
+                f"{child.task!r} is neither a subtask of this file nor a primitive "
+                f"of {domain.name!r}; known: {', '.join(known)}",
+                child.task,
+            )
             return None
         args = []
         for param in child.args:
             if param not in target_params:
-                self.problem([*path, "args", param],
-                             f"{child.task!r} has no parameter {param!r}; its parameters: "
-                             f"{', '.join(target_params) or 'none'}", param)
+                self.problem(
+                    [*path, "args", param],
+                    f"{child.task!r} has no parameter {param!r}; its parameters: "
+                    f"{', '.join(target_params) or 'none'}",
+                    param,
+                )
         for param, kind in target_params.items():
             if param not in child.args:
-                self.problem([*path, "args"],
-                             f"no value for {child.task!r}'s parameter {param!r}", child.task)
+                self.problem(
+                    [*path, "args"],
+                    f"no value for {child.task!r}'s parameter {param!r}",
+                    child.task,
+                )
                 continue
             raw = child.args[param]
             expr = (
@@ -285,14 +316,17 @@ class _Checker:
             if expr is None:
                 continue
             if kind in domain.classes and expr.type not in (kind, "any"):
-                self.problem([*path, "args", param],
-                             f"{child.task!r} expects a {kind} for {param!r}, got a {expr.type}",
-                             str(raw))
+                self.problem(
+                    [*path, "args", param],
+                    f"{child.task!r} expects a {kind} for {param!r}, got a {expr.type}",
+                    str(raw),
+                )
             args.append((param, expr))
         if len(self.problems) > before:
             return None
-        return CheckedChild(child.task, child.task not in self.spec.subtasks, tuple(args),
-                            tuple(loops), when)
+        return CheckedChild(
+            child.task, child.task not in self.spec.subtasks, tuple(args), tuple(loops), when
+        )
 
     def child_params(self, domain: Domain, task: str) -> dict[str, str] | None:
         if task in self.spec.subtasks:

@@ -34,10 +34,16 @@ def _describe_node(node: GroundedSubtask) -> list[str]:
     model = node.model_key[0] + (
         f"({', '.join(map(str, node.model_key[1]))})" if node.model_key[1] else ""
     )
-    shared = f", shared across {', '.join(sorted(spec.share_model_across))}" \
-        if spec.share_model_across else ""
-    lines = ["", f"{node.label}   [model {model}{shared}; planner {spec.planner.name}, "
-             f"learner {spec.learner.name}, gamma {spec.gamma}]"]
+    shared = (
+        f", shared across {', '.join(sorted(spec.share_model_across))}"
+        if spec.share_model_across
+        else ""
+    )
+    lines = [
+        "",
+        f"{node.label}   [model {model}{shared}; planner {spec.planner.name}, "
+        f"learner {spec.learner.name}, gamma {spec.gamma}]",
+    ]
     if spec.features is None:
         lines.append("  state: the whole ground state")
     else:

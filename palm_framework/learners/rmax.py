@@ -41,8 +41,18 @@ class RMaxModel:
     moves exactly when an outcome list or an applicability changes.
     """
 
-    __slots__ = ("__weakref__", "_changes", "_known", "_max_seen", "_min_seen", "_unknown",
-                 "gamma", "rewards", "space", "vmax")
+    __slots__ = (
+        "__weakref__",
+        "_changes",
+        "_known",
+        "_max_seen",
+        "_min_seen",
+        "_unknown",
+        "gamma",
+        "rewards",
+        "space",
+        "vmax",
+    )
 
     def __init__(
         self, space: AbstractSpace, gamma: float, rewards: PseudoRewards, vmax: float
@@ -142,17 +152,18 @@ class RMax:
         """Every pair's counts in JSON-able form (state and action ids of this space)."""
         pairs = []
         for (s, a), tally in sorted(self._tally.items()):
-            pairs.append({
-                "state": s,
-                "action": a,
-                "n": self._tries[(s, a)],
-                "outcomes": [
-                    {"next": s2, "k": k, "count": int(c), "reward_sum": rsum}
-                    for (s2, k), (c, rsum) in sorted(tally.items())
-                ],
-            })
-        return {"format": "rmax-counts/1", "m": self.m, "vmax": self._model.vmax,
-                "pairs": pairs}
+            pairs.append(
+                {
+                    "state": s,
+                    "action": a,
+                    "n": self._tries[(s, a)],
+                    "outcomes": [
+                        {"next": s2, "k": k, "count": int(c), "reward_sum": rsum}
+                        for (s2, k), (c, rsum) in sorted(tally.items())
+                    ],
+                }
+            )
+        return {"format": "rmax-counts/1", "m": self.m, "vmax": self._model.vmax, "pairs": pairs}
 
     def load_counts(self, data: dict[str, Any]) -> None:
         """Replace all counts by exported ones; pairs with ``n >= m`` (this learner's) are known.
