@@ -34,12 +34,16 @@ def make_space(n: int = 4, actions: tuple[int, ...] = (0, 1)) -> AbstractSpace:
 
 
 def make_rmax(
-    m: int = 3, vmax: float | None = None, space: AbstractSpace | None = None, gamma: float = 0.95
+    m: int = 3,
+    vmax: float | None = None,
+    space: AbstractSpace | None = None,
+    gamma: float = 0.95,
+    refresh: str = "never",
 ) -> RMax:
     ctx = LearnerContext(
         space=space or make_space(), gamma=gamma, rewards=REWARDS, rng=np.random.default_rng(0)
     )
-    return RMax(RMaxSettings(m=m, vmax=vmax), ctx)
+    return RMax(RMaxSettings(m=m, vmax=vmax, refresh=refresh), ctx)
 
 
 def test_protocols_settings_and_registration() -> None:
@@ -126,8 +130,8 @@ def test_probabilities_are_count_ratios_with_durations_apart() -> None:
     assert sum(o.probability for o in outs.values()) == pytest.approx(1.0)
 
 
-def test_known_pairs_are_frozen() -> None:
-    learner = make_rmax(m=2)
+def test_known_pairs_are_frozen_without_refresh() -> None:
+    learner = make_rmax(m=2, refresh="never")
     learner.update(0, 0, 1, 1.0, 1)
     learner.update(0, 0, 2, 3.0, 1)
     model = learner.model
@@ -154,7 +158,7 @@ def test_version_changes_exactly_when_the_model_does() -> None:
     v1 = model.version
     assert v1 != v0  # the pair became known
     learner.update(0, 0, 2, -1.0, 1)
-    assert model.version == v1  # frozen
+    assert model.version == v1  # frozen (refresh "never")
     space.observe(("s", 0), Ending.RUNNING, (0, 1))  # nothing new
     assert model.version == v1
     space.observe(("s", 9), Ending.RUNNING, (0, 1))  # a new state
@@ -163,6 +167,61 @@ def test_version_changes_exactly_when_the_model_does() -> None:
     space.observe(("s", 1), Ending.RUNNING, (1,))  # applicability changed
     assert model.version not in (v0, v1, v2)
     assert model.outcomes(0, 1) == model.outcomes(1, 0)  # both still unknown
+
+
+def test_doubling_refresh_re_estimates_at_m_2m_4m() -> None:
+    learner = make_rmax(m=2, refresh="doubling")
+    model = learner.model
+    outcomes_after: dict[int, set[tuple[int, float]]] = {}
+    for n in range(1, 17):
+        known_before = learner.update(0, 0, 1 if n % 4 else 2, -1.0, 1)
+        assert known_before is (n > 2)
+        outcomes_after[n] = {(o.next_state, o.probability) for o in model.outcomes(0, 0)}
+    assert learner.tries(0, 0) == 16
+    # samples 1..n with next state 2 exactly at multiples of 4
+    assert outcomes_after[2] == outcomes_after[3] == {(1, 1.0)}
+    assert outcomes_after[4] == outcomes_after[7] == {(1, 0.75), (2, 0.25)}
+    assert outcomes_after[8] == outcomes_after[15] == {(1, 0.75), (2, 0.25)}
+    assert outcomes_after[16] == {(1, 0.75), (2, 0.25)}
+
+
+def test_doubling_refresh_corrects_an_unlucky_estimate() -> None:
+    learner = make_rmax(m=2, refresh="doubling")
+    learner.update(0, 0, 2, 0.0, 1)
+    learner.update(0, 0, 2, 0.0, 1)  # two rare outcomes in a row: estimate P(2) = 1
+    assert {o.next_state for o in learner.model.outcomes(0, 0)} == {2}
+    version = learner.model.version
+    learner.update(0, 0, 1, 0.0, 1)
+    assert learner.model.version == version  # 3 is not a refresh point
+    learner.update(0, 0, 1, 0.0, 1)
+    assert {(o.next_state, o.probability) for o in learner.model.outcomes(0, 0)} == {
+        (1, 0.5),
+        (2, 0.5),
+    }
+    assert learner.model.version != version
+
+
+def test_always_refresh_and_unchanged_estimates_keep_the_version() -> None:
+    learner = make_rmax(m=2, refresh="always")
+    model = learner.model
+    for _ in range(2):
+        learner.update(0, 0, 1, -1.0, 1)
+    version = model.version
+    for _ in range(10):  # a deterministic pair: the estimate never moves
+        learner.update(0, 0, 1, -1.0, 1)
+    assert model.version == version
+    learner.update(0, 0, 2, -1.0, 1)
+    assert model.version != version
+    assert {(o.next_state, o.probability) for o in model.outcomes(0, 0)} == {
+        (1, 12 / 13),
+        (2, 1 / 13),
+    }
+
+
+def test_default_refresh_is_doubling() -> None:
+    assert RMaxSettings().refresh == "doubling"
+    with pytest.raises(ValidationError):
+        RMaxSettings(refresh="sometimes")
 
 
 def test_reward_bounds() -> None:

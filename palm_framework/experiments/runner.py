@@ -92,9 +92,10 @@ def run_trial(
 def run_experiment(
     experiment: Experiment, registry: Any, out: Path, progress: Progress | None = None
 ) -> Path:
-    """Run every agent's trials; append each trial's rows to ``out/episodes.csv`` at once.
+    """Run every agent's trials, writing each episode's row to ``out/episodes.csv``.
 
-    Rows are flushed after every trial, so an interrupted run keeps each finished trial.
+    Every row is flushed as soon as its episode ends, so an interrupted run keeps every
+    finished episode.
     """
     out.mkdir(parents=True, exist_ok=True)
     (out / "experiment.json").write_text(
@@ -107,8 +108,9 @@ def run_experiment(
         handle.flush()
         for agent in experiment.agents:
             for trial in range(experiment.spec.trials):
-                writer.writerows(list(run_trial(experiment, agent, trial, registry, progress)))
-                handle.flush()
+                for row in run_trial(experiment, agent, trial, registry, progress):
+                    writer.writerow(row)
+                    handle.flush()
     return path
 
 

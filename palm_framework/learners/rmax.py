@@ -2,16 +2,25 @@
 
 A pair (s, a) is unknown until it has been tried ``m`` times; until then the model promises
 the optimistic ``vmax`` in one step to an absorbing imagined state, which drives exploration.
-At ``m`` its empirical distribution over ``(s', k)`` with mean rewards becomes the model and is
-frozen (classic R-MAX), so the model, and any plan cached on its version, changes only when a
-pair becomes known or the abstract space grows.
+At ``m`` its empirical distribution over ``(s', k)`` with mean rewards becomes the model.
+
+What happens to a known pair's later transitions is the ``refresh`` setting.  Classic R-MAX
+freezes the estimate (``"never"``); but five samples of a stochastic outcome can be badly
+off, and a frozen estimate is never corrected: on fickle Taxi a frozen model can believe that
+bumping into a wall is a good way to make the passenger change its mind, and keep doing it.
+The authors' code keeps counting and re-estimates after every sample (``"always"``), which
+changes the model, and so invalidates any cached plan, at nearly every step of a stochastic
+task.  The default ``"doubling"`` keeps counting but re-estimates only when a pair's count
+reaches m, 2m, 4m, ...: estimates still converge, and replans stay logarithmic in the
+samples.  An estimate that comes out unchanged (every deterministic pair) never bumps the
+model's version.
 """
 
 from __future__ import annotations
 
 import math
 from collections.abc import Callable, Sequence
-from typing import Any
+from typing import Any, Literal
 
 from pydantic import BaseModel, Field
 
@@ -31,6 +40,13 @@ class RMaxSettings(BaseModel, extra="forbid"):
     vmax: float | None = Field(
         None,
         description="Reward promised by an unknown pair; None means the goal pseudo-reward.",
+    )
+    refresh: Literal["never", "doubling", "always"] = Field(
+        "doubling",
+        description=(
+            "Re-estimating a known pair from its later samples: never (classic R-MAX), "
+            "when its count doubles (m, 2m, 4m, ...), or after every sample (the authors' code)."
+        ),
     )
 
 
@@ -89,11 +105,13 @@ class RMaxModel:
         return low, high
 
     def _set_known(self, pair: Pair, tally: Tally) -> None:
-        """Freeze ``pair``'s empirical distribution as its outcome tuple."""
+        """Make ``pair``'s empirical distribution its outcome tuple (a new version if it moved)."""
         total = sum(c for c, _ in tally.values())
         outs = tuple(
             Outcome(c / total, s2, rsum / c, k) for (s2, k), (c, rsum) in sorted(tally.items())
         )
+        if self._known.get(pair) == outs:
+            return
         for o in outs:
             self._min_seen = min(self._min_seen, o.reward)
             self._max_seen = max(self._max_seen, o.reward)
@@ -120,9 +138,10 @@ class RMax:
         return self._model
 
     def update(self, state: int, action: int, next_state: int, reward: float, k: int) -> bool:
-        """Count one transition of an unknown pair; return whether it was already known."""
+        """Count one transition; return whether its pair was already known."""
         pair = (state, action)
-        if pair in self._model._known:
+        known = pair in self._model._known
+        if known and self.settings.refresh == "never":
             return True
         if k < 1:
             raise ValueError(f"a transition lasts k >= 1 primitive steps, got k={k}")
@@ -133,9 +152,16 @@ class RMax:
         cell[0] += 1
         cell[1] += float(reward)
         n = self._tries[pair] = self._tries.get(pair, 0) + 1
-        if n >= self.m:
+        if n == self.m or (known and self._refresh_due(n)):
             self._model._set_known(pair, tally)
-        return False
+        return known
+
+    def _refresh_due(self, n: int) -> bool:
+        """Whether a known pair's ``n``-th sample re-estimates it (see the module docstring)."""
+        if self.settings.refresh == "always":
+            return True
+        ratio, rest = divmod(n, self.m)
+        return rest == 0 and ratio & (ratio - 1) == 0
 
     def is_known(self, state: int, action: int) -> bool:
         return (state, action) in self._model._known
@@ -145,7 +171,7 @@ class RMax:
         return len(self._model._known)
 
     def tries(self, state: int, action: int) -> int:
-        """How many transitions of ``(state, action)`` were counted (at most ``m``)."""
+        """How many transitions of ``(state, action)`` were counted (at most ``m`` if frozen)."""
         return self._tries.get((state, action), 0)
 
     def export_counts(self) -> dict[str, Any]:
@@ -166,7 +192,8 @@ class RMax:
         return {"format": "rmax-counts/1", "m": self.m, "vmax": self._model.vmax, "pairs": pairs}
 
     def load_counts(self, data: dict[str, Any]) -> None:
-        """Replace all counts by exported ones; pairs with ``n >= m`` (this learner's) are known.
+        """Replace all counts by exported ones; pairs with ``n >= m`` (this learner's) are known,
+        estimated from all their counts.
 
         ``m`` and ``vmax`` stored in ``data`` are informational: this learner's settings rule.
         """
