@@ -25,7 +25,8 @@ def registry():
 
 
 def classic_task(**options):
-    return TaxiDomain().sample_task(TaxiOptions(layout="classic", **options), np.random.default_rng(0))
+    options = TaxiOptions(layout="classic", **options)
+    return TaxiDomain().sample_task(options, np.random.default_rng(0))
 
 
 def agent_for(registry, hierarchy: str, task, seed: int = 0, **settings) -> PalmAgent:

@@ -27,16 +27,13 @@ def run(tmp_path_factory):
     assert experiment.spec.episodes == 300
     experiment.spec.trials = TRIALS
     rows = read_rows(run_experiment(experiment, registry, tmp_path_factory.mktemp("fickle")))
-    steps = {
-        agent.spec.label: np.array(
-            [
-                [int(r["steps"]) for r in rows if r["agent"] == agent.spec.label and r["trial"] == t]
-                for t in map(str, range(TRIALS))
-            ],
+    steps = {}
+    for agent in experiment.agents:
+        mine = [r for r in rows if r["agent"] == agent.spec.label]
+        steps[agent.spec.label] = np.array(
+            [[int(r["steps"]) for r in mine if r["trial"] == str(t)] for t in range(TRIALS)],
             dtype=float,
         )
-        for agent in experiment.agents
-    }
     return experiment, steps
 
 
