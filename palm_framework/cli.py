@@ -30,7 +30,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             print(f"error: {problem}", file=sys.stderr)
         return EXIT_BAD_INPUT
     except KeyboardInterrupt:
-        print("interrupted; rows of finished trials are kept", file=sys.stderr)
+        print("interrupted; the rows of finished episodes are kept", file=sys.stderr)
         return 130
 
 
@@ -203,6 +203,13 @@ def _cmd_validate(args: argparse.Namespace) -> int:
             failed = True
             for problem in err.problems:
                 print(f"error: {problem}", file=sys.stderr)
+        except Exception as err:  # a checker bug must not hide the other files' results
+            failed = True
+            print(
+                f"error: {name}: internal error while checking it ({type(err).__name__}: "
+                f"{err}); please report this",
+                file=sys.stderr,
+            )
     return EXIT_BAD_INPUT if failed else 0
 
 
