@@ -18,6 +18,7 @@ from __future__ import annotations
 import ast
 import difflib
 import operator
+import warnings
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from typing import Any
@@ -32,9 +33,27 @@ VALUE_TYPES = ("int", "bool", "str", "float", "any")
 QUANTIFIERS = ("all", "any", "count", "sum", "min", "max", "tuple")
 BUILTINS = ("abs",)
 
+#: Longest expression text accepted: hierarchy expressions are one-liners, and a bound keeps
+#: a hostile file from making the parser work hard.
+MAX_LENGTH = 4000
+#: Deepest nesting of sub-expressions accepted; the checker and the compiled closures recurse
+#: once per level, so this keeps both far from Python's recursion limit.
+MAX_DEPTH = 60
+#: Most quantifier loops that may run inside one another (``for a in c for b in c`` is two).
+MAX_LOOPS = 4
+
+_NUMBER_TYPES = ("int", "float", "bool")
+
+UNCHECKED = "?"
+"""The type given to a variable whose declared type is wrong (and already reported): what
+uses it is not checked further, so one mistake makes one problem, not one per use."""
+
 
 class ExpressionError(ValueError):
-    """An expression that does not parse or check; ``text`` and ``column`` point at it."""
+    """An expression that does not parse or check; ``text`` and ``column`` point at it.
+
+    ``column`` counts characters of ``text`` from 0 (the message shows it from 1).
+    """
 
     def __init__(self, message: str, text: str, column: int | None = None) -> None:
         self.message = message
@@ -113,6 +132,16 @@ class Variable(Expr):
 
 
 @dataclass
+class Unchecked(Expr):
+    """A use of an :data:`UNCHECKED` variable: accepted by the checker, never bound."""
+
+    type: str = "any"
+
+    def bind(self, task: Task, env: Env) -> Compiled:
+        raise ExpressionError("the expression uses a variable of unknown type", self.text)
+
+
+@dataclass
 class SingleObject(Expr):
     """A class name used as an object: the class's only object (``taxi``, ``agent``)."""
 
@@ -162,6 +191,15 @@ class AttributeOf(Expr):
         slots = {obj: layout.index(obj, self.attr) for obj in layout.objects.get(self.cls, ())}
         return lambda s: s.values[slots[base(s)]]
 
+    def constant(self, task: Task, env: Env) -> tuple[bool, Any]:
+        static = task.static_objects.get(self.cls)
+        if static is None:
+            return False, None
+        is_const, name = self.base.constant(task, env)
+        if not is_const:
+            return False, None
+        return True, _static_value(static, name, self.attr, self.text)
+
 
 def _static_value(static: Mapping[str, Mapping[str, Any]], name: Any, attr: str, text: str) -> Any:
     try:
@@ -177,14 +215,37 @@ def _objects_of(task: Task, cls: str) -> tuple[str, ...]:
     return task.layout.objects.get(cls, ())
 
 
-_BINARY: dict[type, Callable[[Any, Any], Any]] = {
-    ast.Add: operator.add,
-    ast.Sub: operator.sub,
-    ast.Mult: operator.mul,
-    ast.Div: operator.truediv,
-    ast.FloorDiv: operator.floordiv,
-    ast.Mod: operator.mod,
+def _numeric(op: Callable[[Any, Any], Any], symbol: str) -> Callable[[Any, Any], Any]:
+    """``op`` refused on strings and tuples, so repetition (``'x' * 10**12``) or ``%``
+    formatting can never run, even where the checker could not know the operand types."""
+
+    def apply(a: Any, b: Any) -> Any:
+        if isinstance(a, _SEQUENCES) or isinstance(b, _SEQUENCES):
+            raise TypeError(f"{symbol!r} works on numbers, got {a!r} and {b!r}")
+        return op(a, b)
+
+    return apply
+
+
+_SEQUENCES = (str, bytes, tuple, list)
+_BINARY_SYMBOLS: dict[type, str] = {
+    ast.Add: "+",
+    ast.Sub: "-",
+    ast.Mult: "*",
+    ast.Div: "/",
+    ast.FloorDiv: "//",
+    ast.Mod: "%",
 }
+_BINARY: dict[type, Callable[[Any, Any], Any]] = {
+    ast.Add: _numeric(operator.add, "+"),
+    ast.Sub: _numeric(operator.sub, "-"),
+    ast.Mult: _numeric(operator.mul, "*"),
+    ast.Div: _numeric(operator.truediv, "/"),
+    ast.FloorDiv: _numeric(operator.floordiv, "//"),
+    ast.Mod: _numeric(operator.mod, "%"),
+}
+
+
 _COMPARE: dict[type, Callable[[Any, Any], Any]] = {
     ast.Eq: operator.eq,
     ast.NotEq: operator.ne,
@@ -208,8 +269,7 @@ class Apply(Expr):
     def bind(self, task: Task, env: Env) -> Compiled:
         consts = [a.constant(task, env) for a in self.args]
         if all(c for c, _ in consts):
-            value = self.fn(*(v for _, v in consts))
-            return _const(value)
+            return _const(self._compute(*(v for _, v in consts)))
         fn = self.fn
         parts = [
             _const(v) if c else a.bind(task, env)
@@ -226,8 +286,15 @@ class Apply(Expr):
     def constant(self, task: Task, env: Env) -> tuple[bool, Any]:
         consts = [a.constant(task, env) for a in self.args]
         if all(c for c, _ in consts):
-            return True, self.fn(*(v for _, v in consts))
+            return True, self._compute(*(v for _, v in consts))
         return False, None
+
+    def _compute(self, *values: Any) -> Any:
+        """``fn`` on values known at bind time; a failure names the expression."""
+        try:
+            return self.fn(*values)
+        except (ArithmeticError, TypeError, ValueError) as err:
+            raise ExpressionError(f"cannot be computed: {err}", self.text) from None
 
 
 @dataclass
@@ -370,42 +437,104 @@ def parse(text: str, scope: Scope, expect: str | None = None) -> Expr:
     """Parse and check ``text`` in ``scope``; raise :class:`ExpressionError` if it is bad.
 
     ``expect="bool"`` rejects expressions that are clearly not predicates (an object, a
-    number literal).
+    number literal).  Nothing of ``text`` is ever evaluated: it is only parsed to a tree,
+    and only whitelisted nodes become closures.
     """
     if not isinstance(text, str) or not text.strip():
         raise ExpressionError("an expression must be a non-empty string", str(text))
+    if len(text) > MAX_LENGTH:
+        raise ExpressionError(
+            f"the expression is {len(text)} characters long; at most {MAX_LENGTH} are allowed",
+            text,
+        )
+    lead = len(text) - len(text.lstrip())
+    # Newlines become spaces (one for one, so columns stay right): an expression is one line.
+    source = text.strip().replace("\r", " ").replace("\n", " ")
+    for i, char in enumerate(source):
+        if char == "\0" or "\ud800" <= char <= "\udfff":
+            raise ExpressionError(f"the character {char!r} is not allowed", text, lead + i)
     try:
-        tree = ast.parse(text.strip(), mode="eval")
+        with warnings.catch_warnings():
+            # e.g. "invalid escape sequence": Python would print it on the user's terminal
+            warnings.simplefilter("ignore")
+            tree = ast.parse(source, mode="eval")
     except SyntaxError as err:
-        column = (err.offset - 1) if err.offset else None
+        column = None
+        if err.lineno == 1 and err.offset is not None:
+            # offset 0: the parser ran out of text, so point just past its end
+            offset = err.offset - 1 if err.offset > 0 else len(source)
+            column = lead + min(offset, len(source))
         raise ExpressionError(f"syntax error: {err.msg}", text, column) from None
-    expr = _Checker(text, scope).visit(tree.body)
+    except (MemoryError, RecursionError, ValueError):
+        raise ExpressionError("the expression nests too deeply", text) from None
+    expr = _Checker(text, scope, source, lead).visit(tree.body)
     if expect == "bool" and expr.type not in ("bool", "any"):
-        raise ExpressionError(f"expected a condition (true or false), got a {expr.type}", text)
+        raise ExpressionError(
+            f"expected a condition (true or false), got {with_article(expr.type)}", text, lead
+        )
     return expr
 
 
+def with_article(kind: str) -> str:
+    """``int`` -> ``an int``, ``passenger`` -> ``a passenger``, ``none`` -> ``None``."""
+    if kind == "none":
+        return "None"
+    return f"an {kind}" if kind[:1] in "aeiou" else f"a {kind}"
+
+
 class _Checker:
-    def __init__(self, text: str, scope: Scope) -> None:
+    def __init__(self, text: str, scope: Scope, source: str, lead: int) -> None:
         self.text = text
         self.scope = scope
+        self.source_bytes = source.encode("utf-8")
+        self.lead = lead
+        self.depth = 0
+        self.loops = 0  # loop variables in scope at the node being checked
 
-    def fail(self, node: ast.AST, message: str) -> ExpressionError:
-        return ExpressionError(message, self.text, getattr(node, "col_offset", None))
+    def column(self, byte_offset: int | None) -> int | None:
+        """A character column of ``text`` from one of :mod:`ast`'s UTF-8 byte offsets."""
+        if byte_offset is None:
+            return None
+        prefix = self.source_bytes[:byte_offset].decode("utf-8", errors="ignore")
+        return self.lead + len(prefix)
+
+    def fail(self, node: ast.AST, message: str, offset: int | None = None) -> ExpressionError:
+        if offset is None:
+            offset = getattr(node, "col_offset", None)
+        return ExpressionError(message, self.text, self.column(offset))
 
     def visit(self, node: ast.AST, scope: Scope | None = None) -> Expr:
         saved = self.scope
         if scope is not None:
             self.scope = scope
+        self.depth += 1
         try:
+            if self.depth > MAX_DEPTH:
+                raise self.fail(
+                    node, f"the expression nests too deeply (more than {MAX_DEPTH} levels)"
+                )
             method = getattr(self, f"visit_{type(node).__name__}", None)
             if method is None:
                 raise self.fail(node, f"{_describe(node)} is not allowed in hierarchy expressions")
             expr = method(node)
             expr.text = self.text
+            if isinstance(expr, Apply | Chain) and all(
+                isinstance(e, Literal) for e in _operands(expr)
+            ):
+                self.fold(node, expr)
             return expr
         finally:
+            self.depth -= 1
             self.scope = saved
+
+    def fold(self, node: ast.AST, expr: Expr) -> None:
+        """Compute a sub-expression of literals now, so ``1 / 0`` is a load-time error."""
+        try:
+            expr.bind(None, {})(None)  # type: ignore[arg-type]  # literals need no task
+        except ExpressionError as err:
+            raise self.fail(node, err.message) from None
+        except (ArithmeticError, TypeError, ValueError) as err:
+            raise self.fail(node, f"cannot be computed: {err}") from None
 
     # literals and names -------------------------------------------------------------
 
@@ -420,17 +549,23 @@ class _Checker:
         if isinstance(value, str):
             return Literal(value, "str")
         if value is None:
-            return Literal(None, "any")
+            return Literal(None, "none")
         raise self.fail(node, f"the literal {value!r} is not allowed")
 
     def visit_Name(self, node: ast.Name) -> Expr:
         name = node.id
         if name in self.scope.variables:
+            if self.scope.variables[name] == UNCHECKED:
+                return Unchecked()
             return Variable(name, self.scope.variables[name])
         if name in self.scope.classes:
             return SingleObject(name, name)
+        if name in self.scope.helpers:
+            params = ", ".join(self.scope.helpers[name].params)
+            raise self.fail(node, f"{name!r} is a function; call it as {name}({params})")
         known = [*self.scope.variables, *self.scope.classes]
-        raise self.fail(node, f"unknown name {name!r}{_suggest(name, known)}")
+        listed = ", ".join(known) or "none"
+        raise self.fail(node, f"unknown name {name!r}{suggest(name, known)}; known: {listed}")
 
     def visit_Tuple(self, node: ast.Tuple) -> Expr:
         return Apply(lambda *v: v, tuple(self.visit(e) for e in node.elts), "tuple")
@@ -441,18 +576,27 @@ class _Checker:
 
     def visit_Attribute(self, node: ast.Attribute) -> Expr:
         base = self.visit(node.value)
+        if isinstance(base, Unchecked):
+            return Unchecked()
         cls = self.scope.classes.get(base.type)
+        # Point at the attribute's name, not at the start of the object it is read from.
+        at = None
+        if node.end_col_offset is not None:
+            at = node.end_col_offset - len(node.attr.encode("utf-8"))
         if cls is None:
             raise self.fail(
                 node,
-                f"{ast.unparse(node.value)!r} is a {base.type}, not an object, "
+                f"{ast.unparse(node.value)!r} is {with_article(base.type)}, not an object, "
                 f"so it has no attribute {node.attr!r}",
+                at,
             )
         if node.attr not in cls.attributes:
+            known = ", ".join(cls.attributes)
             raise self.fail(
                 node,
                 f"class {cls.name!r} has no attribute {node.attr!r}"
-                f"{_suggest(node.attr, cls.attributes)}",
+                f"{suggest(node.attr, cls.attributes)} (its attributes: {known})",
+                at,
             )
         return AttributeOf(base, node.attr, cls.name, cls.attributes[node.attr])
 
@@ -465,10 +609,15 @@ class _Checker:
         operand = self.visit(node.operand)
         if isinstance(node.op, ast.Not):
             return Apply(operator.not_, (operand,), "bool")
-        if isinstance(node.op, ast.USub):
-            return Apply(operator.neg, (operand,), operand.type)
-        if isinstance(node.op, ast.UAdd):
-            return operand
+        if isinstance(node.op, ast.USub | ast.UAdd):
+            self.need_number(
+                node.operand, operand, "'-'" if isinstance(node.op, ast.USub) else "'+'"
+            )
+            if isinstance(node.op, ast.UAdd):
+                return operand
+            return Apply(
+                operator.neg, (operand,), "int" if operand.type == "bool" else operand.type
+            )
         raise self.fail(node, f"the operator {_describe(node.op)} is not allowed")
 
     def visit_BinOp(self, node: ast.BinOp) -> Expr:
@@ -476,8 +625,23 @@ class _Checker:
         if fn is None:
             raise self.fail(node, f"the operator {_describe(node.op)} is not allowed")
         left, right = self.visit(node.left), self.visit(node.right)
-        kind = "int" if left.type == right.type == "int" else "any"
+        symbol = _BINARY_SYMBOLS[type(node.op)]
+        self.need_number(node.left, left, repr(symbol))
+        self.need_number(node.right, right, repr(symbol))
+        types = {left.type, right.type}
+        if "any" in types:
+            kind = "any"
+        elif "float" in types or isinstance(node.op, ast.Div):
+            kind = "float"
+        else:
+            kind = "int"
         return Apply(fn, (left, right), kind)
+
+    def need_number(self, node: ast.AST, expr: Expr, what: str) -> None:
+        if expr.type not in (*_NUMBER_TYPES, "any"):
+            raise self.fail(
+                node, f"{what} works on numbers; {ast.unparse(node)!r} is {with_article(expr.type)}"
+            )
 
     def visit_Compare(self, node: ast.Compare) -> Expr:
         ops = []
@@ -487,6 +651,27 @@ class _Checker:
                 raise self.fail(node, f"the comparison {_describe(op)} is not allowed")
             ops.append(fn)
         operands = (self.visit(node.left), *(self.visit(c) for c in node.comparators))
+        nodes = (node.left, *node.comparators)
+        for i, op in enumerate(node.ops):
+            left, right = operands[i], operands[i + 1]
+            if isinstance(op, ast.In | ast.NotIn):
+                # Object names are strings, but 'p in passenger' testing for a substring of a
+                # name would be a trap: only tuples and plain strings can be looked inside.
+                if right.type not in ("tuple", "str", "any"):
+                    raise self.fail(
+                        nodes[i + 1],
+                        f"'in' looks inside a tuple or a string; "
+                        f"{ast.unparse(nodes[i + 1])!r} is {with_article(right.type)}",
+                    )
+            elif not isinstance(op, ast.Eq | ast.NotEq):
+                kinds = {_kind(left.type), _kind(right.type)}
+                if "none" in kinds or ("any" not in kinds and len(kinds) > 1):
+                    a, b = ast.unparse(nodes[i]), ast.unparse(nodes[i + 1])
+                    raise self.fail(
+                        nodes[i],
+                        f"cannot order {with_article(left.type)} ({a!r}) against "
+                        f"{with_article(right.type)} ({b!r})",
+                    )
         return Chain(tuple(ops), operands)
 
     def visit_IfExp(self, node: ast.IfExp) -> Expr:
@@ -503,6 +688,9 @@ class _Checker:
             )
         if node.keywords:
             raise self.fail(node, "keyword arguments are not allowed")
+        for arg in node.args:
+            if isinstance(arg, ast.Starred):
+                raise self.fail(arg, "unpacking (*) is not allowed in hierarchy expressions")
         name = node.func.id
         if (
             name in QUANTIFIERS
@@ -510,18 +698,35 @@ class _Checker:
             and isinstance(node.args[0], ast.GeneratorExp | ast.ListComp)
         ):
             return self._quantifier(name, node.args[0])
-        if name in QUANTIFIERS or name in BUILTINS:
-            if name in ("min", "max", "abs") and node.args:
-                args = tuple(self.visit(a) for a in node.args)
-                fn = {"min": min, "max": max, "abs": abs}[name]
-                return Apply(fn, args, args[0].type if name == "abs" else "any")
+        if name == "abs":
+            if len(node.args) != 1:
+                raise self.fail(node, f"abs() takes 1 argument, got {len(node.args)}")
+            (arg,) = (self.visit(a) for a in node.args)
+            self.need_number(node.args[0], arg, "abs()")
+            return Apply(abs, (arg,), "int" if arg.type == "bool" else arg.type)
+        if name in ("min", "max") and len(node.args) >= 2:
+            args = tuple(self.visit(a) for a in node.args)
+            types = {a.type for a in args}
+            kinds = {_kind(t) for t in types}
+            if "none" in kinds or ("any" not in kinds and len(kinds) > 1):
+                raise self.fail(node, f"{name}() cannot compare {', '.join(sorted(types))}")
+            return Apply(
+                min if name == "min" else max, args, types.pop() if len(types) == 1 else "any"
+            )
+        if name in QUANTIFIERS:
+            extra = " or two or more values" if name in ("min", "max") else ""
             raise self.fail(
-                node, f"{name}() takes one generator, as in {name}(... for x in some_class)"
+                node,
+                f"{name}() takes one generator, as in {name}(... for x in some_class){extra}",
             )
         helper = self.scope.helpers.get(name)
         if helper is None:
             known = [*self.scope.helpers, *QUANTIFIERS, *BUILTINS]
-            raise self.fail(node, f"unknown function {name!r}{_suggest(name, known)}")
+            raise self.fail(
+                node,
+                f"unknown function {name!r}{suggest(name, known)}; "
+                f"the functions are: {', '.join(known)}",
+            )
         if len(node.args) != len(helper.params):
             raise self.fail(
                 node,
@@ -534,25 +739,46 @@ class _Checker:
         return self._quantifier("tuple", node)
 
     def _quantifier(self, reducer: str, node: ast.GeneratorExp | ast.ListComp) -> Expr:
+        saved_loops = self.loops
+        try:
+            return self._checked_quantifier(reducer, node)
+        finally:
+            self.loops = saved_loops
+
+    def _checked_quantifier(self, reducer: str, node: ast.GeneratorExp | ast.ListComp) -> Expr:
         loops: list[tuple[str, str]] = []
         conditions: list[tuple[Expr, ...]] = []
         scope = self.scope
         for gen in node.generators:
+            # Binding expands a loop over every object, so nested loops multiply: bound them.
+            self.loops += 1
+            if self.loops > MAX_LOOPS:
+                raise self.fail(
+                    gen.target,
+                    f"more than {MAX_LOOPS} loops inside one another; each multiplies the work",
+                )
             if not isinstance(gen.target, ast.Name):
                 raise self.fail(gen.target, "a loop variable must be a single name")
+            if gen.is_async:
+                raise self.fail(gen.target, "async loops are not allowed")
             if not isinstance(gen.iter, ast.Name) or gen.iter.id not in scope.classes:
+                hint = suggest(gen.iter.id, scope.classes) if isinstance(gen.iter, ast.Name) else ""
                 raise self.fail(
                     gen.iter,
                     f"loops run over an object class; {ast.unparse(gen.iter)!r} is not one"
-                    f"{_suggest(ast.unparse(gen.iter), scope.classes)}",
+                    f"{hint}; the classes are: {', '.join(scope.classes)}",
                 )
-            if gen.is_async:
-                raise self.fail(gen, "async loops are not allowed")
             scope = scope.with_variables({gen.target.id: gen.iter.id})
             loops.append((gen.target.id, gen.iter.id))
             conditions.append(tuple(self.visit(c, scope) for c in gen.ifs))
         body = self.visit(node.elt, scope)
+        if reducer == "sum":
+            self.need_number(node.elt, body, "sum()")
         kind = {"all": "bool", "any": "bool", "count": "int", "tuple": "tuple"}.get(reducer, "any")
+        if reducer == "sum" and body.type in ("int", "bool"):
+            kind = "int"
+        elif reducer in ("min", "max") or (reducer == "sum" and body.type == "float"):
+            kind = body.type
         return Quantifier(reducer, body, tuple(loops), tuple(conditions), kind)
 
 
@@ -580,10 +806,27 @@ def _describe(node: ast.AST) -> str:
         "Slice": "a slice",
         "SetComp": "a set",
         "DictComp": "a dict",
+        "GeneratorExp": "a generator outside all/any/count/sum/min/max/tuple",
+        "Not": "'not'",
     }
     return names.get(type(node).__name__, type(node).__name__)
 
 
-def _suggest(name: str, known: Any) -> str:
+def _operands(expr: Apply | Chain) -> tuple[Expr, ...]:
+    return expr.args if isinstance(expr, Apply) else expr.operands
+
+
+def _kind(type_name: str) -> str:
+    """What an expression's values are made of, for checking comparisons: number, text
+    (strings and object names), tuple, none or any."""
+    if type_name in _NUMBER_TYPES:
+        return "number"
+    if type_name in ("tuple", "none", "any"):
+        return type_name
+    return "text"
+
+
+def suggest(name: str, known: Any) -> str:
+    """``; did you mean 'x'?`` for the known name closest to ``name``, or nothing."""
     close = difflib.get_close_matches(name, list(known), n=1)
     return f"; did you mean {close[0]!r}?" if close else ""

@@ -13,7 +13,8 @@ from dataclasses import dataclass
 from typing import Any
 
 from palm_framework.abstract_space import Ending
-from palm_framework.hierarchy.expressions import Compiled, Variable
+from palm_framework.errors import Problem, ProblemsError, json_path
+from palm_framework.hierarchy.expressions import Compiled, Expr, ExpressionError, Variable
 from palm_framework.hierarchy.loader import CheckedChild, CheckedSubtask, Hierarchy
 from palm_framework.protocols import Task
 from palm_framework.state import Action, State
@@ -63,21 +64,46 @@ class GroundedSubtask:
                 if p not in spec.share_model_across
             ),
         )
-        self._goal = spec.goal.bind(task, env) if spec.goal is not None else task.is_terminal
-        self._failure = spec.failure.bind(task, env) if spec.failure is not None else None
+        self._grounder = grounder
+        self._goal = (
+            self._bind(spec.goal, env, ["goal"]) if spec.goal is not None else task.is_terminal
+        )
+        self._failure = (
+            self._bind(spec.failure, env, ["failure"]) if spec.failure is not None else None
+        )
         if spec.features is None:
             self.abstract: Callable[[State], Hashable] = _whole_state
         else:
-            self.abstract = _tuple_of(tuple(e.bind(task, env) for _, e in spec.features))
-        self._grounder = grounder
+            self.abstract = _tuple_of(
+                tuple(self._bind(e, env, ["state", name]) for name, e in spec.features)
+            )
         self.options = list(self._expand(grounder, env))
+
+    def _bind(self, expr: Expr, env: dict[str, Any], where: list[object]) -> Compiled:
+        """Bind ``expr`` to the task; what only the task can reveal (``passenger`` naming a
+        class of several objects here) becomes a problem naming the file and JSON path."""
+        task = self._grounder.task
+        try:
+            return expr.bind(task, env)
+        except ExpressionError as err:
+            raise ProblemsError(
+                [
+                    Problem(
+                        self._grounder.hierarchy.source,
+                        json_path(["subtasks", self.name, *where]),
+                        f"cannot ground {self.label} on this task: {err.message}",
+                        expr.text,
+                    )
+                ]
+            ) from None
 
     def _expand(self, grounder: Grounder, env: dict[str, Any]) -> Iterator[ChildOption]:
         task = grounder.task
         shared = self.spec.share_model_across
-        for child in self.spec.children:
+        for index, child in enumerate(self.spec.children):
+            where: list[object] = ["children", index]
             for bound in _loop_environments(task, child.loops, env):
-                args = tuple(e.bind(task, bound) for _, e in child.args)
+                args = tuple(self._bind(e, bound, [*where, "args", p]) for p, e in child.args)
                 consts = [e.constant(task, bound) for _, e in child.args]
                 positions = tuple(
                     (i, e.name)
@@ -87,7 +113,7 @@ class GroundedSubtask:
                 option = ChildOption(
                     child,
                     bound,
-                    child.when.bind(task, bound) if child.when else None,
+                    self._bind(child.when, bound, [*where, "when"]) if child.when else None,
                     args,
                     None,
                     positions,

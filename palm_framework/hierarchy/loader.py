@@ -7,6 +7,8 @@ can report them all at once; nothing here raises anything but :class:`ProblemsEr
 from __future__ import annotations
 
 import json
+import keyword
+import sys
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -14,8 +16,16 @@ from typing import Any
 
 from pydantic import BaseModel, ValidationError
 
-from palm_framework.errors import Problem, ProblemsError, json_path, problems_from_validation
+from palm_framework.errors import (
+    Problem,
+    ProblemsError,
+    describe_json,
+    json_path,
+    problems_from_validation,
+    shown_text,
+)
 from palm_framework.hierarchy.expressions import (
+    UNCHECKED,
     VALUE_TYPES,
     Expr,
     ExpressionError,
@@ -23,6 +33,8 @@ from palm_framework.hierarchy.expressions import (
     Scope,
     Variable,
     parse,
+    suggest,
+    with_article,
 )
 from palm_framework.hierarchy.graph import check_graph
 from palm_framework.hierarchy.schema import (
@@ -90,34 +102,114 @@ def read_json(path: Path) -> Any:
     """Parse a JSON file, turning any failure into a :class:`ProblemsError` with its place."""
     file = str(path)
     try:
-        text = path.read_text(encoding="utf-8")
+        raw = path.read_bytes()
     except OSError as err:
-        raise ProblemsError([Problem(file, "", f"cannot read the file: {err.strerror}")]) from None
-    except UnicodeDecodeError:
-        raise ProblemsError([Problem(file, "", "the file is not UTF-8 text")]) from None
+        reason = err.strerror or str(err)
+        raise ProblemsError([Problem(file, "", f"cannot read the file: {reason}")]) from None
     try:
-        return json.loads(text)
+        text = raw.decode("utf-8-sig")  # a byte-order mark is tolerated
+    except UnicodeDecodeError as err:
+        raise ProblemsError(
+            [Problem(file, "", f"the file is not UTF-8 text (bad byte at offset {err.start})")]
+        ) from None
+    # Objects with a repeated key, by id; each is kept here so that no id is reused.
+    seen: dict[int, tuple[dict[str, Any], list[str]]] = {}
+
+    def pairs_hook(pairs: list[tuple[str, Any]]) -> dict[str, Any]:
+        obj = dict(pairs)
+        if len(obj) < len(pairs):
+            keys = [k for k, _ in pairs]
+            seen[id(obj)] = (obj, sorted({k for k in keys if keys.count(k) > 1}, key=keys.index))
+        return obj
+
+    try:
+        data = json.loads(text, object_pairs_hook=pairs_hook)
     except json.JSONDecodeError as err:
-        line = text.splitlines()[err.lineno - 1] if text.splitlines() else ""
+        line = text.split("\n")[err.lineno - 1] if err.lineno >= 1 else ""
+        shown, column = _excerpt(line, err.colno - 1)
         raise ProblemsError(
             [
                 Problem(
                     file,
                     f"line {err.lineno}, column {err.colno}",
                     f"malformed JSON: {err.msg}",
-                    line.strip(),
+                    shown,
+                    column,
                 )
             ]
         ) from None
+    except RecursionError:
+        raise ProblemsError([Problem(file, "", "malformed JSON: nested too deeply")]) from None
+    except ValueError as err:  # Python refuses to convert an integer of thousands of digits
+        message = str(err)
+        if "integer string conversion" in message:
+            message = f"a number has more than {sys.get_int_max_str_digits()} digits"
+        raise ProblemsError([Problem(file, "", f"malformed JSON: {message}")]) from None
+    if seen:
+        # An object lost to a repeated key is not searched: fixing that one key shows it.
+        try:
+            places = _duplicates(data, {i: keys for i, (_, keys) in seen.items()})
+        except RecursionError:
+            places = [((), keys) for _, keys in seen.values()]
+        raise ProblemsError(
+            [
+                Problem(
+                    file,
+                    json_path([*where, key]),
+                    f"the key {key!r} appears more than once in this object; JSON would keep "
+                    "only the last, so the others would be silently lost",
+                    key,
+                )
+                for where, keys in places
+                for key in keys
+            ]
+        )
+    return data
+
+
+def _excerpt(line: str, column: int, width: int = 100) -> tuple[str, int]:
+    """A line of a file as a problem shows it: stripped, and cut around ``column`` when long
+    (a minified file is one line); returns the text and the column within it."""
+    lead = len(line) - len(line.lstrip())
+    line, column = line.strip(), max(column - lead, 0)
+    if len(line) <= width:
+        return line, column
+    start = max(0, min(column - width // 2, len(line) - width))
+    cut = line[start : start + width]
+    prefix = "..." if start > 0 else ""
+    suffix = "..." if start + width < len(line) else ""
+    return prefix + cut + suffix, column - start + len(prefix)
+
+
+def _duplicates(
+    node: Any, seen: Mapping[int, list[str]], path: tuple[object, ...] = ()
+) -> list[tuple[tuple[object, ...], list[str]]]:
+    """Where the objects with repeated keys are, as JSON paths, in file order."""
+    out = []
+    if isinstance(node, dict):
+        if id(node) in seen:
+            out.append((path, seen[id(node)]))
+        for key, value in node.items():
+            out.extend(_duplicates(value, seen, (*path, key)))
+    elif isinstance(node, list):
+        for i, value in enumerate(node):
+            out.extend(_duplicates(value, seen, (*path, i)))
+    return out
 
 
 def load_hierarchy(path: str | Path, registry: Any) -> Hierarchy:
     """Load and check a hierarchy file (or a hierarchy registered by name)."""
-    path = resolve_hierarchy_path(path, registry)
+    try:
+        path = resolve_hierarchy_path(path, registry)
+    except LookupError as err:
+        raise ProblemsError(
+            [Problem(str(path), "", "no such file, and " + str(err).strip("'\""))]
+        ) from None
     return check_hierarchy(read_json(path), str(path), registry)
 
 
 def resolve_hierarchy_path(path: str | Path, registry: Any) -> Path:
+    """A file path, or the file of a hierarchy registered by that name (LookupError if none)."""
     candidate = Path(path)
     if candidate.exists() or candidate.suffix == ".json" or "/" in str(path):
         return candidate
@@ -126,18 +218,66 @@ def resolve_hierarchy_path(path: str | Path, registry: Any) -> Path:
 
 def check_hierarchy(data: Any, file: str, registry: Any) -> Hierarchy:
     """Check parsed JSON ``data``; raise :class:`ProblemsError` listing every problem."""
+    if not isinstance(data, dict):
+        raise ProblemsError(
+            [
+                Problem(
+                    file,
+                    "",
+                    f"a hierarchy file holds a JSON object, got {describe_json(data)}",
+                    shown_text(data),
+                )
+            ]
+        )
     try:
         spec = HierarchySpec.model_validate(data)
     except ValidationError as err:
-        raise ProblemsError(problems_from_validation(err, file)) from None
+        problems = problems_from_validation(err, file, data=data, model=HierarchySpec)
+        partial = _without_broken_subtasks(data, err)
+        if partial is not None:
+            # The file's shape is wrong only inside some subtasks: check the others too, so
+            # one run of `palm validate` reports every problem it can.
+            try:
+                _Checker(partial[0], file, registry, partial[1]).run()
+            except ProblemsError as more:
+                problems.extend(more.problems)
+        raise ProblemsError(problems) from None
     return _Checker(spec, file, registry).run()
 
 
+def _without_broken_subtasks(
+    data: dict[str, Any], err: ValidationError
+) -> tuple[HierarchySpec, frozenset[str]] | None:
+    """The file without the subtasks whose shape is wrong, when nothing else is wrong."""
+    broken = set()
+    for item in err.errors():
+        loc = item["loc"]
+        if len(loc) < 2 or loc[0] != "subtasks":
+            return None
+        broken.add(loc[1])
+    subtasks = data.get("subtasks")
+    if not isinstance(subtasks, dict):
+        return None
+    rest = {name: sub for name, sub in subtasks.items() if name not in broken}
+    if not rest:
+        return None
+    try:
+        spec = HierarchySpec.model_validate({**data, "subtasks": rest})
+    except ValidationError:
+        return None
+    return spec, frozenset(str(b) for b in broken)
+
+
 class _Checker:
-    def __init__(self, spec: HierarchySpec, file: str, registry: Any) -> None:
+    def __init__(
+        self, spec: HierarchySpec, file: str, registry: Any, broken: frozenset[str] = frozenset()
+    ) -> None:
         self.spec = spec
         self.file = file
         self.registry = registry
+        #: subtasks left out because their shape is wrong (already reported)
+        self.broken = broken
+        self.domain_classes: Mapping[str, Any] = {}
         self.problems: list[Problem] = []
 
     def problem(self, path: list[object], message: str, text: str | None = None) -> None:
@@ -145,28 +285,53 @@ class _Checker:
 
     def run(self) -> Hierarchy:
         spec = self.spec
-        try:
-            domain_cls = self.registry.domain(spec.domain)
-        except LookupError as err:
-            raise ProblemsError(
-                [Problem(self.file, "domain", str(err).strip("'\""), spec.domain)]
-            ) from None
-        domain = domain_cls()
-        if spec.root not in spec.subtasks:
-            self.problem(["root"], f"the root {spec.root!r} is not among the subtasks", spec.root)
+        domain = self.domain()
+        if spec.root not in spec.subtasks and spec.root not in self.broken:
+            self.problem(
+                ["root"],
+                f"the root {spec.root!r} is not among the subtasks"
+                f"{suggest(spec.root, spec.subtasks)}; subtasks: {', '.join(spec.subtasks)}",
+                spec.root,
+            )
         default_planner = self.plugin("planner", spec.defaults.planner, ["defaults", "planner"])
         default_learner = self.plugin("learner", spec.defaults.learner, ["defaults", "learner"])
         subtasks: dict[str, CheckedSubtask] = {}
         for name, sub in spec.subtasks.items():
+            if domain is None:  # without a domain, only what does not need one is checked
+                for kind in ("planner", "learner"):
+                    choice = getattr(sub, kind)
+                    if choice is not None:
+                        self.plugin(kind, choice, ["subtasks", name, kind])
+                continue
             checked = self.subtask(domain, name, sub, default_planner, default_learner)
             if checked is not None:
                 subtasks[name] = checked
-        order = check_graph(spec, self.file, self.problems)
-        if self.problems:
+        order = check_graph(spec, self.file, self.problems, unreachable=not self.broken)
+        if self.problems or domain is None:
             raise ProblemsError(self.problems)
         return Hierarchy(
             spec.name, spec.domain, domain, spec.root, subtasks, self.file, spec, order
         )
+
+    def domain(self) -> Domain | None:
+        """The domain named by the file, or None (and a problem) when it cannot be had."""
+        try:
+            domain_cls = self.registry.domain(self.spec.domain)
+        except LookupError as err:
+            self.problem(["domain"], str(err).strip("'\""), self.spec.domain)
+            return None
+        try:
+            domain = domain_cls()
+            self.domain_classes = domain.classes
+            return domain
+        except Exception as err:  # a plugin's constructor: report it, do not crash
+            self.problem(
+                ["domain"],
+                f"the domain {self.spec.domain!r} could not be created: "
+                f"{type(err).__name__}: {err}",
+                self.spec.domain,
+            )
+            return None
 
     # plugins --------------------------------------------------------------------------
 
@@ -177,11 +342,22 @@ class _Checker:
         except LookupError as err:
             self.problem([*path, "name"], str(err).strip("'\""), choice.name)
             return None
+        model = cls.Settings
         try:
-            return PluginUse(choice.name, cls.Settings.model_validate(choice.params))
+            return PluginUse(choice.name, model.model_validate(choice.params))
         except ValidationError as err:
-            self.problems.extend(problems_from_validation(err, self.file, [*path, "params"]))
-            return None
+            self.problems.extend(
+                problems_from_validation(
+                    err, self.file, [*path, "params"], data=choice.params, model=model
+                )
+            )
+        except Exception as err:  # a plugin's own validator failing: report it, do not crash
+            self.problem(
+                [*path, "params"],
+                f"the settings of {kind} {choice.name!r} could not be checked: "
+                f"{type(err).__name__}: {err}",
+            )
+        return None
 
     # subtasks -------------------------------------------------------------------------
 
@@ -195,11 +371,32 @@ class _Checker:
     ) -> CheckedSubtask | None:
         path: list[object] = ["subtasks", name]
         before = len(self.problems)
+        if name in domain.primitives:
+            self.problem(
+                path,
+                f"the subtask {name!r} has the name of a primitive action of {domain.name!r}; "
+                "children could not tell them apart, so rename the subtask",
+                name,
+            )
+        if name == self.spec.root and sub.params:
+            self.problem(
+                [*path, "params"],
+                f"the root {name!r} cannot have parameters: nothing would give them values",
+                ", ".join(sub.params),
+            )
+        # A parameter with a bad name or type gets UNCHECKED, so its uses add no problems.
+        types: dict[str, str] = {}
         for param, kind in sub.params.items():
-            if kind not in domain.classes and kind not in VALUE_TYPES:
+            types[param] = UNCHECKED
+            if not self.check_name([*path, "params", param], param, "a parameter"):
+                continue
+            if kind in domain.classes or kind in VALUE_TYPES:
+                types[param] = kind
+            else:
                 self.problem(
                     [*path, "params", param],
-                    f"unknown parameter type {kind!r}; use an object class "
+                    f"unknown parameter type {kind!r}"
+                    f"{suggest(kind, [*domain.classes, *VALUE_TYPES])}; use an object class "
                     f"({', '.join(domain.classes)}) or one of {', '.join(VALUE_TYPES)}",
                     kind,
                 )
@@ -210,7 +407,7 @@ class _Checker:
                     f"{param!r} is not a parameter of {name!r}",
                     param,
                 )
-        scope = Scope(domain.classes, domain.helpers, dict(sub.params))
+        scope = Scope(domain.classes, domain.helpers, types)
         goal = self.expr(sub.goal, scope, [*path, "goal"], "bool")
         if sub.goal is None and name != self.spec.root:
             self.problem([*path, "goal"], "a subtask other than the root needs a goal")
@@ -263,13 +460,19 @@ class _Checker:
     ) -> CheckedChild | None:
         before = len(self.problems)
         loops = []
+        unchecked: dict[str, str] = {}
         for var, cls in child.for_.items():
+            if not self.check_name([*path, "for", var], var, "a loop variable"):
+                unchecked[var] = UNCHECKED
+                continue
             if cls not in domain.classes:
                 self.problem(
                     [*path, "for", var],
-                    f"unknown object class {cls!r}; known: {', '.join(domain.classes)}",
+                    f"unknown object class {cls!r}{suggest(cls, domain.classes)}; "
+                    f"known: {', '.join(domain.classes)}",
                     cls,
                 )
+                unchecked[var] = UNCHECKED
             elif var in scope.variables:
                 self.problem(
                     [*path, "for", var],
@@ -278,15 +481,17 @@ class _Checker:
                 )
             else:
                 loops.append((var, cls))
-        inner = scope.with_variables(dict(loops))
+        inner = scope.with_variables({**dict(loops), **unchecked})
         when = self.expr(child.when, inner, [*path, "when"], "bool")
         target_params = self.child_params(domain, child.task)
+        if target_params is None and child.task in self.broken:
+            return None
         if target_params is None:
             known = sorted({*self.spec.subtasks, *domain.primitives})
             self.problem(
                 [*path, "task"],
                 f"{child.task!r} is neither a subtask of this file nor a primitive "
-                f"of {domain.name!r}; known: {', '.join(known)}",
+                f"of {domain.name!r}{suggest(child.task, known)}; known: {', '.join(known)}",
                 child.task,
             )
             return None
@@ -303,7 +508,7 @@ class _Checker:
             if param not in child.args:
                 self.problem(
                     [*path, "args"],
-                    f"no value for {child.task!r}'s parameter {param!r}",
+                    f"no value for the parameter {param!r} of {child.task!r}",
                     child.task,
                 )
                 continue
@@ -315,10 +520,12 @@ class _Checker:
             )
             if expr is None:
                 continue
-            if kind in domain.classes and expr.type not in (kind, "any"):
+            known_kind = kind in domain.classes or kind in VALUE_TYPES
+            if known_kind and _mismatch(kind, expr.type):
                 self.problem(
                     [*path, "args", param],
-                    f"{child.task!r} expects a {kind} for {param!r}, got a {expr.type}",
+                    f"{child.task!r} expects {with_article(kind)} for {param!r}, "
+                    f"got {with_article(expr.type)}",
                     str(raw),
                 )
             args.append((param, expr))
@@ -344,8 +551,35 @@ class _Checker:
         try:
             return parse(text, scope, expect)
         except ExpressionError as err:
-            self.problem(path, err.message, text)
+            self.problems.append(Problem(self.file, json_path(path), err.message, text, err.column))
             return None
+
+    def check_name(self, path: list[object], name: str, what: str) -> bool:
+        """Whether ``name`` can be written in an expression without hiding a class of the
+        domain (``taxi.x`` must keep meaning the taxi); a problem if not."""
+        if not name.isidentifier() or keyword.iskeyword(name):
+            self.problem(
+                path, f"{what} must be a name usable in expressions (letters, digits, _)", name
+            )
+            return False
+        if name in self.domain_classes:
+            self.problem(
+                path,
+                f"{what} cannot be named {name!r}: it would hide the class {name!r} in expressions",
+                name,
+            )
+            return False
+        return True
+
+
+def _mismatch(expected: str, got: str) -> bool:
+    """Whether a value of static type ``got`` surely cannot fill a parameter of ``expected``."""
+    if "any" in (expected, got) or expected == got:
+        return False
+    if expected == "float" and got == "int":
+        return False
+    # an object fits a str parameter: its name is a string
+    return not (expected == "str" and got not in VALUE_TYPES and got not in ("none", "tuple"))
 
 
 def primitive_parameters(classes: tuple[str, ...]) -> dict[str, str]:
