@@ -257,7 +257,11 @@ def _task_from_options(domain: Any, options: list[str], seed: int) -> Any:
     try:
         parsed = domain.Options.model_validate(values)
     except ValidationError as err:
-        raise ProblemsError(problems_from_validation(err, "command line", ["--option"])) from None
+        raise ProblemsError(
+            problems_from_validation(
+                err, "command line", ["--option"], data=values, model=domain.Options
+            )
+        ) from None
     return domain.sample_task(parsed, np.random.default_rng(seed))
 
 

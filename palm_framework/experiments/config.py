@@ -139,17 +139,27 @@ def check_experiment(
     try:
         spec = ExperimentSpec.model_validate(data)
     except ValidationError as err:
-        raise ProblemsError(problems_from_validation(err, file)) from None
+        raise ProblemsError(
+            problems_from_validation(err, file, data=data, model=ExperimentSpec)
+        ) from None
     problems: list[Problem] = []
     try:
         domain = registry.domain(spec.domain)()
     except LookupError as err:
         raise ProblemsError([Problem(file, "domain", str(err).strip("'\""), spec.domain)]) from None
+    except Exception as err:  # a plugin's constructor is outside our control
+        raise ProblemsError(
+            [Problem(file, "domain", f"domain {spec.domain!r} failed to start: {err}", spec.domain)]
+        ) from None
     options = None
     try:
         options = domain.Options.model_validate(spec.options)
     except ValidationError as err:
-        problems.extend(problems_from_validation(err, file, ["options"]))
+        problems.extend(
+            problems_from_validation(
+                err, file, ["options"], data=spec.options, model=domain.Options
+            )
+        )
     chosen = list(enumerate(spec.agents))
     if agents:
         known = {a.label for a in spec.agents}
