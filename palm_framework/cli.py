@@ -14,7 +14,7 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-from palm_framework.errors import Problem, ProblemsError
+from palm_framework.errors import Problem, ProblemsError, RunError
 
 EXIT_BAD_INPUT = 2
 DEFAULT_EXPERIMENT = "taxi-classic"
@@ -29,9 +29,15 @@ def main(argv: Sequence[str] | None = None) -> int:
         for problem in err.problems:
             print(f"error: {problem}", file=sys.stderr)
         return EXIT_BAD_INPUT
+    except RunError as err:
+        print(f"error: {err}; the rows of finished episodes are kept", file=sys.stderr)
+        return 1
     except KeyboardInterrupt:
         print("interrupted; the rows of finished episodes are kept", file=sys.stderr)
         return 130
+    except BrokenPipeError:  # e.g. `palm schema | head`: the reader left, nothing to say
+        sys.stderr.close()
+        return 0
 
 
 def _parser() -> argparse.ArgumentParser:

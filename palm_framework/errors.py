@@ -13,6 +13,11 @@ from typing import Any
 from pydantic import BaseModel, ValidationError
 
 
+class RunError(Exception):
+    """A run cannot go on for a reason the user can fix (e.g. a hierarchy that offers no
+    child in a state it meets); the CLI prints it without a traceback."""
+
+
 @dataclass(frozen=True)
 class Problem:
     """One thing wrong with an input file.

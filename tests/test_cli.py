@@ -115,3 +115,29 @@ def test_optimum_of_the_deterministic_classic_task() -> None:
     done = palm("optimum", "taxi-classic")
     assert done.returncode == 0, done.stderr
     assert "15" in done.stdout and "palm-et" in done.stdout
+
+
+def test_a_hierarchy_that_strands_the_agent_ends_the_run_with_a_clear_error(tmp_path) -> None:
+    hierarchy = {
+        "name": "stuck",
+        "domain": "taxi",
+        "subtasks": {"root": {"state": "*", "children": [{"task": "north", "when": "taxi.y < 4"}]}},
+    }
+    (tmp_path / "stuck.json").write_text(json.dumps(hierarchy))
+    experiment = {
+        "name": "stuck",
+        "domain": "taxi",
+        "agents": [
+            {"label": "et", "hierarchy": "taxi-expert"},
+            {"label": "stuck", "hierarchy": "stuck.json"},
+        ],
+        "trials": 1,
+        "episodes": 3,
+    }
+    (tmp_path / "exp.json").write_text(json.dumps(experiment))
+    done = palm("run", str(tmp_path / "exp.json"), "--out", str(tmp_path / "out"), "--quiet")
+    assert done.returncode == 1
+    assert "Traceback" not in done.stderr
+    assert "subtask root has no applicable child" in done.stderr
+    with (tmp_path / "out" / "episodes.csv").open(newline="") as handle:
+        assert [r["agent"] for r in csv.DictReader(handle)] == ["et"] * 3  # kept

@@ -18,6 +18,7 @@ from typing import Any
 import numpy as np
 
 from palm_framework.abstract_space import AbstractSpace, Ending
+from palm_framework.errors import RunError
 from palm_framework.hierarchy.grounding import ChildRef, GroundedSubtask, Grounder
 from palm_framework.hierarchy.loader import Hierarchy
 from palm_framework.protocols import LearnerContext, ModelLearner, Planner, Task
@@ -171,9 +172,10 @@ class PalmAgent:
             if self._steps >= self._cap:
                 return state, Exit.CAPPED, total_k, all_known
             if not offered:
-                raise RuntimeError(
-                    f"subtask {node.label} has no applicable child in an unfinished state; "
-                    "check its children's 'when' conditions"
+                raise RunError(
+                    f"subtask {node.label} has no applicable child in a state where it is "
+                    f"neither done nor failed ({node.abstract(state)!r}); check its "
+                    "children's 'when' conditions and its goal and failure"
                 )
             began = time.perf_counter()
             aid = planner.plan(learner.model, sid)

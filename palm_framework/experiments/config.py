@@ -27,7 +27,7 @@ PRESET_FOLDER = Path(__file__).resolve().parent / "presets"
 
 
 class _Strict(BaseModel):
-    model_config = ConfigDict(extra="forbid")
+    model_config = ConfigDict(extra="forbid", populate_by_name=True)
 
 
 class SubtaskOverride(_Strict):
@@ -62,6 +62,7 @@ class AgentSpec(_Strict):
 class ExperimentSpec(_Strict):
     """A set of agents run on tasks of one domain, trial after trial."""
 
+    schema_: str | None = Field(None, alias="$schema")
     name: str
     description: str = ""
     domain: str = Field(description="Registered domain name, as listed by `palm plugins`.")
@@ -89,6 +90,7 @@ class ResolvedAgent:
 
     spec: AgentSpec
     hierarchy: Hierarchy
+    hierarchy_file: Path  # where the hierarchy was read from
 
 
 @dataclass
@@ -177,7 +179,7 @@ def check_experiment(
     for index, agent in chosen:
         try:
             resolved.append(
-                ResolvedAgent(agent, _agent_hierarchy(agent, index, file, registry, spec.domain))
+                ResolvedAgent(agent, *_agent_hierarchy(agent, index, file, registry, spec.domain))
             )
         except ProblemsError as err:
             problems.extend(err.problems)
@@ -188,7 +190,8 @@ def check_experiment(
 
 def _agent_hierarchy(
     agent: AgentSpec, index: int, file: str, registry: Any, domain: str
-) -> Hierarchy:
+) -> tuple[Hierarchy, Path]:
+    """The agent's checked hierarchy (its overrides applied) and the file it came from."""
     where = ["agents", index]
     if agent.kind != "palm":
         raise ProblemsError(
@@ -235,11 +238,14 @@ def _agent_hierarchy(
         if not _has_overrides(agent)
         else (f"{path} (with the overrides of agent {agent.label!r} in {file})")
     )
-    return check_hierarchy(data, label, registry)
+    return check_hierarchy(data, label, registry), path.resolve()
 
 
 def _has_overrides(agent: AgentSpec) -> bool:
-    return agent.overrides.model_dump(exclude_unset=True) != {}
+    return agent.overrides.model_dump(exclude_unset=True, exclude_none=True) not in (
+        {},
+        {"defaults": {}},
+    )
 
 
 def apply_overrides(
@@ -251,7 +257,7 @@ def apply_overrides(
 ) -> dict[str, Any]:
     """A copy of hierarchy JSON ``data`` with an agent's overrides merged in."""
     data = copy.deepcopy(data)
-    changes = overrides.defaults.model_dump(exclude_unset=True)
+    changes = overrides.defaults.model_dump(exclude_unset=True, exclude_none=True)
     if changes:
         data.setdefault("defaults", {})
         if isinstance(data["defaults"], dict):
@@ -268,5 +274,18 @@ def apply_overrides(
                 )
             )
             continue
-        subtasks[name].update(change.model_dump(exclude_unset=True))
+        subtasks[name].update(change.model_dump(exclude_unset=True, exclude_none=True))
+    return data
+
+
+def runnable_spec(experiment: Experiment) -> dict[str, Any]:
+    """The experiment as JSON that runs again from anywhere: what was set, with every
+    hierarchy given by a file path made absolute."""
+    data = experiment.spec.model_dump(mode="json", by_alias=True, exclude_none=True)
+    files = {a.spec.label: a.hierarchy_file for a in experiment.agents}
+    data["agents"] = [a for a in data["agents"] if a["label"] in files]
+    for agent in data["agents"]:
+        written = agent["hierarchy"]
+        if written.endswith(".json") or "/" in written:
+            agent["hierarchy"] = str(files[agent["label"]])
     return data

@@ -19,7 +19,7 @@ from typing import Any
 import numpy as np
 
 from palm_framework.agent.palm import EpisodeResult, PalmAgent, PalmSettings
-from palm_framework.experiments.config import Experiment, ResolvedAgent
+from palm_framework.experiments.config import Experiment, ResolvedAgent, runnable_spec
 from palm_framework.experiments.stats import MeanCI, mean_ci
 from palm_framework.protocols import Task
 
@@ -99,7 +99,7 @@ def run_experiment(
     """
     out.mkdir(parents=True, exist_ok=True)
     (out / "experiment.json").write_text(
-        json.dumps(experiment.spec.model_dump(mode="json"), indent=2) + "\n", encoding="utf-8"
+        json.dumps(runnable_spec(experiment), indent=2) + "\n", encoding="utf-8"
     )
     path = out / "episodes.csv"
     with path.open("w", newline="", encoding="utf-8") as handle:

@@ -44,6 +44,7 @@ from palm_framework.hierarchy.schema import (
     PseudoRewardSpec,
     SubtaskSpec,
 )
+from palm_framework.plugins import validate_settings
 from palm_framework.protocols import Domain, PseudoRewards
 
 
@@ -344,7 +345,7 @@ class _Checker:
             return None
         model = cls.Settings
         try:
-            return PluginUse(choice.name, model.model_validate(choice.params))
+            return PluginUse(choice.name, validate_settings(cls, choice.params, kind=kind))
         except ValidationError as err:
             self.problems.extend(
                 problems_from_validation(
