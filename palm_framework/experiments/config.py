@@ -233,11 +233,10 @@ def _agent_hierarchy(
             )
     if problems:
         raise ProblemsError(problems)
-    label = (
-        str(path)
-        if not _has_overrides(agent)
-        else (f"{path} (with the overrides of agent {agent.label!r} in {file})")
-    )
+    named = agent.hierarchy if str(path) != agent.hierarchy and "/" not in agent.hierarchy else None
+    label = f"hierarchy {named!r}" if named else str(path)
+    if _has_overrides(agent):
+        label += f" (with the overrides of agent {agent.label!r} in {file})"
     return check_hierarchy(data, label, registry), path.resolve()
 
 
