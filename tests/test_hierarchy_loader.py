@@ -63,7 +63,9 @@ def test_shipped_hierarchies_load(name: str) -> None:
 
 def test_expert_hierarchy_is_checked_into_what_grounding_needs() -> None:
     hierarchy = load_hierarchy("taxi-expert", REGISTRY)  # by its registered name
-    assert hierarchy.source == str((HIERARCHIES / "taxi-expert.json").resolve())
+    # the installed copy (site-packages, or this tree when installed editable)
+    assert hierarchy.source == str(REGISTRY.hierarchy("taxi-expert"))
+    assert Path(hierarchy.source).read_bytes() == (HIERARCHIES / "taxi-expert.json").read_bytes()
     assert list(hierarchy.subtasks) == ["root", "get", "put", "navigate"]
     order = hierarchy.order
     assert sorted(order) == ["get", "navigate", "put", "root"]

@@ -22,6 +22,6 @@ def test_ruff(command: list[str]) -> None:
 def test_ci_runs_the_readme_test_command() -> None:
     readme = (ROOT / "README.md").read_text(encoding="utf-8")
     ci = (ROOT / ".ci" / "run").read_text(encoding="utf-8")
-    command = "pip install '.[test]' && pytest"
+    command = "pip install '.[test]' ./plugins/palm-example && pytest"
     assert command in readme
     assert ci.rstrip().endswith(command)

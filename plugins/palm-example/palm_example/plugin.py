@@ -1,0 +1,30 @@
+"""The module the ``palm_example`` entry point names: every hook this plugin implements.
+
+palm-framework registers this module with its pluggy plugin manager and calls each
+``register_*`` hook with a ``register(name, obj)`` callback.
+"""
+
+from __future__ import annotations
+
+from importlib.resources import files
+from importlib.resources.abc import Traversable
+
+from palm_framework.hookspecs import Register, hookimpl
+
+from palm_example.four_rooms import register_domains
+from palm_example.policy_iteration import register_planners
+
+__all__ = ["hierarchy_files", "register_domains", "register_hierarchies", "register_planners"]
+
+
+def hierarchy_files() -> list[Traversable]:
+    """The hierarchy files shipped in the package's ``hierarchies/`` folder."""
+    folder = files("palm_example") / "hierarchies"
+    return sorted((e for e in folder.iterdir() if e.name.endswith(".json")), key=lambda e: e.name)
+
+
+@hookimpl
+def register_hierarchies(register: Register) -> None:
+    """Register each shipped hierarchy under its file name without ``.json``."""
+    for entry in hierarchy_files():
+        register(entry.name.removesuffix(".json"), entry)
