@@ -62,6 +62,23 @@ def _parser() -> argparse.ArgumentParser:
     run.add_argument("--agents", help="comma-separated agent labels to run (default all)")
     run.add_argument("--out", type=Path, help="results folder (default runs/NAME-TIME)")
     run.add_argument("--quiet", action="store_true", help="no progress lines")
+    run.add_argument(
+        "--save-models",
+        type=Path,
+        metavar="DIR",
+        help="after each trial, write its learned models to DIR/AGENT/trial-N/",
+    )
+    run.add_argument(
+        "--load-models",
+        type=Path,
+        metavar="DIR",
+        help="start every agent from the saved models in DIR (a folder of *.model.json)",
+    )
+    run.add_argument(
+        "--load-subtasks",
+        metavar="NAMES",
+        help="with --load-models: load only these subtasks' models (comma-separated)",
+    )
     run.set_defaults(handler=_cmd_run)
 
     validate = sub.add_parser("validate", help="check hierarchy or experiment files")
@@ -131,7 +148,7 @@ def _registry(args: argparse.Namespace) -> Any:
 
 
 def _cmd_run(args: argparse.Namespace) -> int:
-    from palm_framework.experiments.config import load_experiment
+    from palm_framework.experiments.config import LoadModels, attach_models, load_experiment
     from palm_framework.experiments.runner import (
         format_summary,
         read_rows,
@@ -142,6 +159,18 @@ def _cmd_run(args: argparse.Namespace) -> int:
     registry = _registry(args)
     agents = args.agents.split(",") if args.agents else None
     experiment = load_experiment(args.experiment, registry, agents)
+    if args.load_subtasks and args.load_models is None:
+        raise ProblemsError(
+            [
+                Problem(
+                    "command line", "--load-subtasks", "needs --load-models DIR", args.load_subtasks
+                )
+            ]
+        )
+    if args.load_models is not None:
+        names = [n for n in (args.load_subtasks or "").split(",") if n] or None
+        load = LoadModels(folder=str(args.load_models), subtasks=names)
+        attach_models(experiment, load, "command line", "--load-models")
     spec = experiment.spec
     changes = {
         k: v
@@ -168,10 +197,12 @@ def _cmd_run(args: argparse.Namespace) -> int:
         f"{spec.episodes} episodes, seed {spec.seed} -> {out}"
     )
     progress = None if args.quiet else _progress_printer(spec.episodes)
-    path = run_experiment(experiment, registry, out, progress)
+    path = run_experiment(experiment, registry, out, progress, args.save_models)
     last = min(spec.summary_episodes, spec.episodes)
     print(format_summary(summarize(read_rows(path), last), last))
     print(f"episodes: {path}")
+    if args.save_models is not None:
+        print(f"models: {args.save_models}")
     return 0
 
 

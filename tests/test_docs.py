@@ -9,7 +9,7 @@ A fenced block right after ``<!-- checked-output -->`` starts with a ``$ palm ..
 holds exactly what that command prints (stdout, then stderr); after ``<!-- checked-excerpt -->``
 its lines must appear in that order in the output.  The commands run from the repository root
 with only the built-in plugins loaded, so other installed plugins cannot change them; the
-docs show the repository as /work/main, where they were made.
+docs show the repository's path as ``.``.  ``python docs/refresh_outputs.py`` re-pastes them.
 """
 
 from __future__ import annotations
@@ -34,9 +34,9 @@ ROOT = Path(__file__).resolve().parent.parent
 DOCS = ROOT / "docs"
 EXAMPLES = sorted((DOCS / "examples").glob("*.json"))
 PAGES = sorted(DOCS.glob("*.md"))
-BUILT_INS = "hierarchies,rmax,taxi,value_iteration"
+BUILT_INS = "brtdp,e3,hierarchies,rmax,taxi,uct,value_iteration"
 #: The repository's path as the quoted outputs show it.
-DOCS_ROOT = "/work/main"
+DOCS_ROOT = "."
 
 
 @pytest.fixture(scope="module")
@@ -157,7 +157,10 @@ def _run(command: str) -> str:
 )
 def test_checked_output_is_current(page: str, mode: str, command: str, expected: str) -> None:
     actual = _run(command).rstrip("\n")
-    hint = f"docs/{page} quotes stale output of `{command}`; run it and paste the output"
+    hint = (
+        f"docs/{page} quotes stale output of `{command}`; "
+        "run `python docs/refresh_outputs.py` (or paste the output by hand)"
+    )
     if mode == "output":
         assert actual == expected.rstrip("\n"), hint
     else:

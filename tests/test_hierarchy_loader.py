@@ -264,7 +264,7 @@ def test_unknown_domain() -> None:
 def test_unknown_domain_still_reports_what_needs_no_domain() -> None:
     data = expert()
     data["domain"] = "cleanupp"
-    data["defaults"]["planner"]["name"] = "uct"
+    data["defaults"]["planner"]["name"] = "policy_search"
     data["subtasks"]["get"]["children"][0]["task"] = "get"  # get -> get
     assert [path for path, _, _ in problems(data)] == [
         "domain",
@@ -619,7 +619,7 @@ def test_non_object_top_level(data: Any, expected: tuple[str, str, str | None]) 
 
 def test_several_problems_are_all_reported_in_file_order() -> None:
     data = expert()
-    data["defaults"]["planner"]["name"] = "uct"
+    data["defaults"]["planner"]["name"] = "policy_search"
     data["subtasks"]["get"]["goal"] = "p.in_taxy"
     data["subtasks"]["put"]["children"][1]["task"] = "put_down"
     data["subtasks"]["navigate"]["children"].append(

@@ -193,16 +193,16 @@ def test_task_pickles():
     assert clone.transitions(clone.initial_state(), NORTH)[0][0] == pytest.approx(0.85)
 
 
-def test_hook_registers_the_domain():
+def test_hook_registers_the_domains():
     seen = []
     taxi_module.register_domains(lambda name, cls: seen.append((name, cls)))
-    assert seen == [("taxi", TaxiDomain)]
+    assert seen == [("taxi", TaxiDomain), ("taxi-fuel", taxi_module.FuelTaxiDomain)]
     pm = pluggy.PluginManager(hookspecs.PROJECT)
     pm.add_hookspecs(hookspecs)
     pm.register(taxi_module)
     seen.clear()
     pm.hook.register_domains(register=lambda name, cls: seen.append((name, cls)))
-    assert seen == [("taxi", TaxiDomain)]
+    assert seen == [("taxi", TaxiDomain), ("taxi-fuel", taxi_module.FuelTaxiDomain)]
 
 
 # --------------------------------------------------------------------------- walls

@@ -18,11 +18,13 @@ from typing import Any
 import numpy as np
 
 from palm_framework.abstract_space import AbstractSpace, Ending
+from palm_framework.analysis.optimal import reachable_states
 from palm_framework.errors import RunError
 from palm_framework.hierarchy.grounding import ChildRef, GroundedSubtask, Grounder
-from palm_framework.hierarchy.loader import Hierarchy
+from palm_framework.hierarchy.loader import CheckedSubtask, Hierarchy
 from palm_framework.protocols import LearnerContext, ModelLearner, Planner, Task
 from palm_framework.state import Action, State
+from palm_framework.transfer.given import given_learner
 
 
 class Exit(Enum):
@@ -70,6 +72,8 @@ class PalmSettings:
 
     wait_for_children: bool = True
     step_cap: int | None = None  # None: the task's own cap
+    #: subtasks whose models are computed from the task's exact transitions, not learned
+    given_models: frozenset[str] = frozenset()
 
 
 class PalmAgent:
@@ -99,6 +103,7 @@ class PalmAgent:
         self._decisions = 0
         self._env_rng: np.random.Generator | None = None
         self._stack: list[str] = []
+        self._ground_states: list[State] | None = None
         #: called after every primitive step with (subtask stack, action, new state, reward)
         self.on_step: StepObserver | None = None
 
@@ -113,15 +118,25 @@ class PalmAgent:
         return found
 
     def _new_model(self, node: GroundedSubtask) -> SubtaskModel:
-        spec = node.spec
+        model = self.make_model(node.spec, node.model_key, node.label)
+        if node.name in self.settings.given_models:
+            if self._ground_states is None:
+                self._ground_states = reachable_states(self.task)
+            model.learner = given_learner(  # type: ignore[assignment]
+                node, self.task, self._ground_states, model.space, model.gamma, model.rewards
+            )
+        return model
+
+    def make_model(self, spec: CheckedSubtask, key: Hashable, label: str) -> SubtaskModel:
+        """A fresh, empty model of lifted subtask ``spec`` (used for loading models too)."""
         rng_planner, rng_learner = (np.random.default_rng(s) for s in self._seeds.spawn(2))
         space = AbstractSpace()
-        context = LearnerContext(space, spec.gamma, spec.rewards, rng_learner, node.label)
+        context = LearnerContext(space, spec.gamma, spec.rewards, rng_learner, label)
         learner_cls = self.registry.learner(spec.learner.name)
         planner_cls = self.registry.planner(spec.planner.name)
         learner = learner_cls(spec.learner.settings, context)
         planner = planner_cls(spec.planner.settings, rng_planner)
-        return SubtaskModel(node.model_key, space, learner, planner, spec.gamma, spec.rewards)
+        return SubtaskModel(key, space, learner, planner, spec.gamma, spec.rewards)
 
     # episodes ---------------------------------------------------------------------------
 
@@ -135,13 +150,14 @@ class PalmAgent:
             self._stack = [self.grounder.root.label]
             state, *_ = self._run(self.grounder.root, state)
         seconds = time.perf_counter() - start
+        failed = getattr(self.task, "is_failure", None)
         return EpisodeResult(
             self._steps,
             self._reward,
             seconds,
             self._plan_seconds,
             self._decisions,
-            self.task.is_terminal(state),
+            self.task.is_terminal(state) and not (failed is not None and failed(state)),
         )
 
     def _observe(

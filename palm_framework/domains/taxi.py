@@ -6,6 +6,11 @@ deterministic kernel over every random choice, so the two always agree.
 
 State layout: ``taxi(x, y)`` then ``passenger(x, y, in_taxi, goal, fickle_spent)`` for
 ``p0, p1, ...``.  Depots and walls are static parts of the task.
+
+The ``taxi-fuel`` variant (:class:`FuelTaxiDomain`) adds a tank: ``taxi(x, y, fuel)``, every
+move (blocked ones too) uses one unit, ``refuel`` at the fuel station ``F`` fills the tank, and
+an empty tank ends the episode as a failure.  It is a separate domain so that the vocabulary
+of plain Taxi stays what its hierarchies were written for.
 """
 
 from __future__ import annotations
@@ -15,7 +20,7 @@ from dataclasses import dataclass
 from typing import Any, ClassVar, Literal, NamedTuple
 
 import numpy as np
-from pydantic import BaseModel, ConfigDict, Field
+from pydantic import BaseModel, ConfigDict, Field, model_validator
 
 from palm_framework.hookspecs import Register, hookimpl
 from palm_framework.protocols import ClassSpec, HelperSpec, PrimitiveSpec
@@ -66,6 +71,43 @@ class TaxiOptions(BaseModel):
         "more on completing the task; dietterich: -1 a step, -10 illegal, +20 a delivery.",
     )
     step_cap: int = Field(100000, ge=1, description="The per-episode cap on primitive steps.")
+
+
+#: Where the fuel station stands when the options do not say (on every layout's road).
+FUEL_STATIONS: dict[str, tuple[int, int]] = {
+    "small": (0, 4),
+    "classic": (2, 2),
+    "medium": (1, 2),
+    "large": (10, 8),
+}
+
+
+class FuelTaxiOptions(TaxiOptions):
+    """Taxi options plus a fuel tank: its size, its level at the start, the station."""
+
+    fuel: int = Field(14, ge=1, description="Tank capacity; every move uses one unit.")
+    fuel_start: int | None = Field(
+        None, ge=1, description="Fuel at the start of an episode (default: a full tank)."
+    )
+    fuel_station: tuple[int, int] | None = Field(
+        None, description="Cell (x, y) of the fuel station (default: one per layout)."
+    )
+
+    @model_validator(mode="after")
+    def _fits(self) -> FuelTaxiOptions:
+        if self.fuel_start is not None and self.fuel_start > self.fuel:
+            raise ValueError(f"fuel_start {self.fuel_start} exceeds the tank's {self.fuel}")
+        x, y = self.station
+        grid = LAYOUTS[self.layout]
+        if not (0 <= x < grid.width and 0 <= y < grid.height):
+            raise ValueError(
+                f"fuel_station ({x}, {y}) is off the {grid.width} x {grid.height} grid"
+            )
+        return self
+
+    @property
+    def station(self) -> tuple[int, int]:
+        return self.fuel_station if self.fuel_station is not None else FUEL_STATIONS[self.layout]
 
 
 # --------------------------------------------------------------------------- layouts
@@ -218,20 +260,36 @@ class TaxiTask:
         self.depots: dict[str, tuple[int, int]] = {n: (x, y) for n, x, y in grid.depots}
         self.static_objects = {"depot": {n: {"x": x, "y": y} for n, x, y in grid.depots}}
         self.passenger_names = tuple(f"p{i}" for i in range(len(passengers)))
+        fuel = self.options.fuel if isinstance(self.options, FuelTaxiOptions) else None
+        #: the tank's capacity, or None for plain Taxi (no fuel slot in the state)
+        self.fuel: int | None = fuel
+        self.station: tuple[int, int] | None = None
+        if isinstance(self.options, FuelTaxiOptions):
+            self.station = self.options.station
+            sx, sy = self.station
+            self.static_objects["station"] = {"F": {"x": sx, "y": sy, "capacity": fuel}}
         self.layout = StateLayout(
             {"taxi": ["taxi"], "passenger": self.passenger_names},
-            {"taxi": ("x", "y"), "passenger": ("x", "y", "in_taxi", "goal", "fickle_spent")},
+            {
+                "taxi": ("x", "y", "fuel") if fuel else ("x", "y"),
+                "passenger": ("x", "y", "in_taxi", "goal", "fickle_spent"),
+            },
         )
         self.blocked = blocked_moves(grid.width, grid.height, grid.walls)
         self._dest = _destination_table(grid.width, grid.height, self.blocked)
         self._depot_at = {xy: n for n, xy in self.depots.items()}
         self._others = {n: tuple(o for o in self.depots if o != n) for n in self.depots}
-        self._bases = tuple(_TAXI_SLOTS + _PASSENGER_SLOTS * i for i in range(len(passengers)))
+        taxi_slots = _TAXI_SLOTS + (1 if fuel else 0)
+        self._bases = tuple(taxi_slots + _PASSENGER_SLOTS * i for i in range(len(passengers)))
         self._base_of = dict(zip(self.passenger_names, self._bases, strict=True))
         self._rewards = REWARDS[self.options.rewards]
         self._setup_randomness()
-        self._actions = tuple(Action(m) for m in MOVES) + tuple(
-            Action(kind, (p,)) for kind in ("pickup", "putdown") for p in self.passenger_names
+        self._actions = (
+            tuple(Action(m) for m in MOVES)
+            + tuple(
+                Action(kind, (p,)) for kind in ("pickup", "putdown") for p in self.passenger_names
+            )
+            + ((Action("refuel"),) if fuel else ())
         )
         self._initial = self._make_initial(passengers)
 
@@ -249,6 +307,9 @@ class TaxiTask:
             if start not in self.depots or goal not in self.depots:
                 raise ValueError(f"unknown depot in passenger {start!r} -> {goal!r}")
         values: list[Any] = list(self.grid.taxi_start)
+        if self.fuel:
+            start = self.options.fuel_start  # type: ignore[attr-defined]
+            values.append(self.fuel if start is None else start)
         for start, goal in passengers:
             values += [*self.depots[start], False, goal, False]
         return State(self.layout, tuple(values))
@@ -268,6 +329,10 @@ class TaxiTask:
     def is_terminal(self, state: State) -> bool:
         return self._terminal(state.values)
 
+    def is_failure(self, state: State) -> bool:
+        """Whether the episode ended without the goal: the tank ran dry."""
+        return self._dry(state.values)
+
     def step(
         self, state: State, action: Action, rng: np.random.Generator
     ) -> tuple[State, float, bool]:
@@ -280,6 +345,8 @@ class TaxiTask:
             vals = self._moved(v, move)
             if self._fickle:
                 self._sample_fickle(vals, rng)
+            if self.fuel and self._dry(vals):
+                return State(self.layout, tuple(vals)), self._rewards.illegal, True
             # A move leaves riders riding and nobody else changes: terminal iff it was.
             return State(self.layout, tuple(vals)), self._rewards.step, self._terminal(v)
         return self._manipulate(state, action)
@@ -294,8 +361,11 @@ class TaxiTask:
             for p_goal, vals in self._fickle_outcomes(self._moved(state.values, move)):
                 key = tuple(vals)
                 merged[key] = merged.get(key, 0.0) + p_move * p_goal
-        reward = self._rewards.step
-        return [(p, State(self.layout, key), reward) for key, p in merged.items()]
+        step, dry = self._rewards.step, self._rewards.illegal
+        return [
+            (p, State(self.layout, key), dry if self.fuel and self._dry(key) else step)
+            for key, p in merged.items()
+        ]
 
     def render(self, state: State) -> str:
         """An ASCII map (north up) with walls, depots, taxi ``T`` and waiting passengers, then
@@ -312,16 +382,21 @@ class TaxiTask:
             if y > 0 and any((x, y, SOUTH) in self.blocked for x in range(self.width)):
                 lines.append(self._wall_line(y))
         lines.append(self._border_line())
-        lines.append(f"taxi at ({v[0]}, {v[1]})")
+        lines.append(
+            f"taxi at ({v[0]}, {v[1]})" + (f", fuel {v[2]}/{self.fuel}" if self.fuel else "")
+        )
         lines.extend(self._passenger_line(name, v) for name in self.passenger_names)
         return "\n".join(lines)
 
     def helper(self, name: str) -> Callable[..., Any]:
-        """``depot_at(state, x, y)`` or ``passenger_at_goal(state, p)``."""
+        """``depot_at(state, x, y)``, ``passenger_at_goal(state, p)``; with fuel also
+        ``at_station(state, x, y)``."""
         helpers: dict[str, Callable[..., Any]] = {
             "depot_at": self.depot_at,
             "passenger_at_goal": self.passenger_at_goal,
         }
+        if self.fuel:
+            helpers["at_station"] = self.at_station
         try:
             return helpers[name]
         except KeyError:
@@ -337,12 +412,22 @@ class TaxiTask:
         """Whether ``passenger`` is out of the taxi and standing on its goal depot."""
         return self._at_goal(state.values, self._base_of[passenger])
 
+    def at_station(self, state: State, x: int, y: int) -> bool:
+        """Whether (x, y) is the fuel station's cell."""
+        return (x, y) == self.station
+
     # ----------------------------------------------------------------- kernel
+
+    def _dry(self, v: Sequence[Any]) -> bool:
+        """An empty tank (never in plain Taxi); the slot after the taxi's x, y holds fuel."""
+        return bool(self.fuel) and v[2] <= 0
 
     def _at_goal(self, v: Sequence[Any], b: int) -> bool:
         return not v[b + _IN] and self.depots[v[b + _GOAL]] == (v[b + _X], v[b + _Y])
 
     def _terminal(self, v: Sequence[Any]) -> bool:
+        if self.fuel and v[2] <= 0:
+            return True
         depots = self.depots
         for b in self._bases:
             if v[b + _IN] or depots[v[b + _GOAL]] != (v[b + _X], v[b + _Y]):
@@ -354,6 +439,8 @@ class TaxiTask:
         x, y = self._dest[v[0]][v[1]][move]
         vals = list(v)
         vals[0], vals[1] = x, y
+        if self.fuel:
+            vals[2] -= 1
         for b in self._bases:
             if vals[b + _IN]:
                 vals[b + _X], vals[b + _Y] = x, y
@@ -409,6 +496,8 @@ class TaxiTask:
     def _manipulate(self, state: State, action: Action) -> tuple[State, float, bool]:
         """A pickup or putdown: deterministic; an illegal one leaves the state unchanged."""
         name, args = action[0], action[1]
+        if name == "refuel" and self.fuel and not args:
+            return self._refuel(state)
         b = self._base_of.get(args[0]) if len(args) == 1 else None
         if b is None or name not in ("pickup", "putdown"):
             raise ValueError(f"taxi has no action {action}")
@@ -425,6 +514,15 @@ class TaxiTask:
             return State(self.layout, tuple(vals)), self._rewards.step, False
         done = self._terminal(vals)
         return State(self.layout, tuple(vals)), self._putdown_reward(vals, b, done), done
+
+    def _refuel(self, state: State) -> tuple[State, float, bool]:
+        """Fill the tank on the station's cell; anywhere else an illegal no-op."""
+        v = state.values
+        if (v[0], v[1]) != self.station:
+            return state, self._rewards.illegal, self._terminal(v)
+        vals = list(v)
+        vals[2] = self.fuel
+        return State(self.layout, tuple(vals)), self._rewards.step, False
 
     def _putdown_reward(self, vals: Sequence[Any], b: int, done: bool) -> float:
         if done:
@@ -446,7 +544,7 @@ class TaxiTask:
         return "|" + "".join(cells)
 
     def _cell(self, v: Sequence[Any], x: int, y: int) -> str:
-        depot = self._depot_at.get((x, y), " ")
+        depot = self._depot_at.get((x, y), "F" if (x, y) == self.station else " ")
         taxi = "T" if (v[0], v[1]) == (x, y) else " "
         waiting = [
             str(i)
@@ -540,6 +638,44 @@ class TaxiDomain:
         return TaxiTask(grid, passengers, opts)
 
 
+class FuelTaxiDomain(TaxiDomain):
+    """Taxi with a fuel tank: moves use fuel, ``refuel`` at the station fills it, and an
+    empty tank is a failure that ends the episode."""
+
+    name = "taxi-fuel"
+    Options: ClassVar[type[TaxiOptions]] = FuelTaxiOptions
+    classes: Mapping[str, ClassSpec] = {
+        **TaxiDomain.classes,
+        "taxi": ClassSpec(
+            "taxi", {"x": "int", "y": "int", "fuel": "int"}, doc="The one taxi and its fuel."
+        ),
+        "station": ClassSpec(
+            "station",
+            {"x": "int", "y": "int", "capacity": "int"},
+            static=True,
+            doc="The fuel station F, and the capacity of the tank it fills.",
+        ),
+    }
+    primitives: Mapping[str, PrimitiveSpec] = {
+        **TaxiDomain.primitives,
+        "refuel": PrimitiveSpec("refuel", doc="Fill the tank; only on the station's cell."),
+    }
+    helpers: Mapping[str, HelperSpec] = {
+        **TaxiDomain.helpers,
+        "at_station": HelperSpec(
+            "at_station", ("x", "y"), doc="Whether (x, y) is the fuel station.", returns="bool"
+        ),
+    }
+
+    def sample_task(self, options: BaseModel, rng: np.random.Generator) -> TaxiTask:
+        opts = (
+            options
+            if isinstance(options, FuelTaxiOptions)
+            else FuelTaxiOptions.model_validate(options)
+        )
+        return super().sample_task(opts, rng)
+
+
 def _random_trip(grid: GridSpec, rng: np.random.Generator) -> tuple[str, str]:
     """A start depot and a different goal depot, uniformly."""
     names = [d[0] for d in grid.depots]
@@ -552,5 +688,6 @@ def _random_trip(grid: GridSpec, rng: np.random.Generator) -> tuple[str, str]:
 
 @hookimpl
 def register_domains(register: Register) -> None:
-    """Make Taxi known to the plugin manager under the name ``taxi``."""
+    """Make Taxi known to the plugin manager as ``taxi``, and its fuel variant as ``taxi-fuel``."""
     register("taxi", TaxiDomain)
+    register("taxi-fuel", FuelTaxiDomain)

@@ -8,7 +8,7 @@ validates the domain options, so a run never starts on a bad file.
 from __future__ import annotations
 
 import copy
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -22,6 +22,8 @@ from palm_framework.hierarchy.loader import (
     resolve_hierarchy_path,
 )
 from palm_framework.hierarchy.schema import PluginChoice, PseudoRewardSpec
+from palm_framework.transfer.signature import differences, subtask_signature
+from palm_framework.transfer.store import ModelRecord, check_records, read_model_folder
 
 PRESET_FOLDER = Path(__file__).resolve().parent / "presets"
 
@@ -46,6 +48,38 @@ class Overrides(_Strict):
     subtasks: dict[str, SubtaskOverride] = Field(default_factory=dict)
 
 
+class LoadModels(_Strict):
+    """Saved models to start from (see palm_framework.transfer.store for the format)."""
+
+    folder: str = Field(
+        description="A folder of *.model.json files; relative paths are read beside this file."
+    )
+    subtasks: list[str] | None = Field(
+        None, description="Load only the models of these subtasks (default: every one that fits)."
+    )
+
+
+class Pretrain(_Strict):
+    """Learn on other tasks first, then carry some subtasks' models into each trial."""
+
+    hierarchy: str | None = Field(
+        None, description="The hierarchy trained on (default: the agent's own)."
+    )
+    domain: str | None = Field(
+        None, description="The domain of the training tasks (default: the experiment's)."
+    )
+    options: dict[str, Any] = Field(
+        default_factory=dict,
+        description="Domain options of the training tasks: merged over the experiment's "
+        "options, or on their own when 'domain' is given.",
+    )
+    tasks: int = Field(1, ge=1, description="How many training tasks, drawn one after another.")
+    episodes: int = Field(ge=1, description="Episodes on each training task.")
+    subtasks: list[str] = Field(
+        min_length=1, description="The subtasks whose learned models are carried over."
+    )
+
+
 class AgentSpec(_Strict):
     """One agent of an experiment: a label for the results and a hierarchy to run."""
 
@@ -57,6 +91,15 @@ class AgentSpec(_Strict):
     )
     step_cap: int | None = Field(None, ge=1, description="Per-episode step cap (task default).")
     overrides: Overrides = Field(default_factory=Overrides)
+    given_models: list[str] = Field(
+        default_factory=list,
+        description="Subtasks whose models are computed from the task's exact transitions "
+        "instead of learned (every child must be a primitive).",
+    )
+    load_models: LoadModels | None = Field(None, description="Start from saved models.")
+    pretrain: Pretrain | None = Field(
+        None, description="Learn on other tasks first and carry models over."
+    )
 
 
 class ExperimentSpec(_Strict):
@@ -85,12 +128,25 @@ class ExperimentSpec(_Strict):
 
 
 @dataclass
+class ResolvedPretrain:
+    """Where an agent's pretraining happens: hierarchy, domain and its checked options."""
+
+    spec: Pretrain
+    hierarchy: Hierarchy
+    hierarchy_file: Path
+    domain: Any
+    options: BaseModel
+
+
+@dataclass
 class ResolvedAgent:
-    """An agent ready to run: its spec and its checked hierarchy."""
+    """An agent ready to run: its spec, its checked hierarchy, and the models it starts with."""
 
     spec: AgentSpec
     hierarchy: Hierarchy
     hierarchy_file: Path  # where the hierarchy was read from
+    loaded: list[ModelRecord] = field(default_factory=list)
+    pretrain: ResolvedPretrain | None = None
 
 
 @dataclass
@@ -178,9 +234,11 @@ def check_experiment(
     resolved = []
     for index, agent in chosen:
         try:
-            resolved.append(
-                ResolvedAgent(agent, *_agent_hierarchy(agent, index, file, registry, spec.domain))
+            found = ResolvedAgent(
+                agent, *_agent_hierarchy(agent, index, file, registry, spec.domain)
             )
+            _resolve_transfers(found, index, file, registry, spec)
+            resolved.append(found)
         except ProblemsError as err:
             problems.extend(err.problems)
     if problems:
@@ -240,6 +298,140 @@ def _agent_hierarchy(
     return check_hierarchy(data, label, registry), path.resolve()
 
 
+def _resolve_transfers(
+    agent: ResolvedAgent, index: int, file: str, registry: Any, spec: ExperimentSpec
+) -> None:
+    """Check the agent's given, loaded and pretrained models against its hierarchy."""
+    where: list[object] = ["agents", index]
+    hierarchy = agent.hierarchy
+    problems: list[Problem] = []
+    for j, name in enumerate(agent.spec.given_models):
+        path = json_path([*where, "given_models", j])
+        if name not in hierarchy.subtasks:
+            problems.append(Problem(file, path, f"the hierarchy has no subtask {name!r}", name))
+        elif not all(c.is_primitive for c in hierarchy.subtasks[name].children):
+            problems.append(
+                Problem(
+                    file,
+                    path,
+                    f"subtask {name!r} has subtask children; a given model needs every child "
+                    "to be a primitive",
+                    name,
+                )
+            )
+    load = agent.spec.load_models
+    if load is not None:
+        try:
+            agent.loaded = load_model_records(
+                load, hierarchy, file, json_path([*where, "load_models"]), Path(file).parent
+            )
+        except ProblemsError as err:
+            problems.extend(err.problems)
+    if agent.spec.pretrain is not None:
+        try:
+            agent.pretrain = _resolve_pretrain(agent, where, file, registry, spec)
+        except ProblemsError as err:
+            problems.extend(err.problems)
+    if problems:
+        raise ProblemsError(problems)
+
+
+def load_model_records(
+    load: LoadModels, hierarchy: Hierarchy, file: str, where: str, base: Path
+) -> list[ModelRecord]:
+    """The saved models ``load`` names that fit ``hierarchy``; raise ProblemsError else."""
+    folder = Path(load.folder)
+    if not folder.is_absolute() and not folder.exists():
+        folder = base / folder
+    records = read_model_folder(folder, load.subtasks, file, where)
+    fit, problems = check_records(records, hierarchy, named=load.subtasks is not None)
+    if problems:
+        raise ProblemsError(problems)
+    return fit
+
+
+def attach_models(experiment: Experiment, load: LoadModels, file: str, where: str) -> None:
+    """Make every agent of ``experiment`` start from the saved models ``load`` names."""
+    problems: list[Problem] = []
+    for agent in experiment.agents:
+        try:
+            agent.loaded = load_model_records(load, agent.hierarchy, file, where, Path.cwd())
+        except ProblemsError as err:
+            problems.extend(err.problems)
+            continue
+        absolute = load.model_copy(update={"folder": str(Path(load.folder).resolve())})
+        agent.spec = agent.spec.model_copy(update={"load_models": absolute})
+    if problems:
+        raise ProblemsError(_unique(problems))
+
+
+def _unique(problems: list[Problem]) -> list[Problem]:
+    return list(dict.fromkeys(problems))
+
+
+def _resolve_pretrain(
+    agent: ResolvedAgent, where: list[object], file: str, registry: Any, spec: ExperimentSpec
+) -> ResolvedPretrain:
+    pre = agent.spec.pretrain
+    assert pre is not None
+    here = [*where, "pretrain"]
+    domain_name = pre.domain or spec.domain
+    if pre.hierarchy is None:
+        hierarchy, hierarchy_file = agent.hierarchy, agent.hierarchy_file
+    else:
+        plain = AgentSpec(label=agent.spec.label, hierarchy=pre.hierarchy)
+        try:
+            hierarchy, hierarchy_file = _agent_hierarchy(plain, 0, file, registry, domain_name)
+        except ProblemsError as err:
+            raise ProblemsError(
+                [
+                    Problem(
+                        p.file,
+                        p.path.replace("agents[0].hierarchy", json_path([*here, "hierarchy"])),
+                        p.message,
+                        p.text,
+                    )
+                    for p in err.problems
+                ]
+            ) from None
+    try:
+        domain = registry.domain(domain_name)()
+    except LookupError as err:
+        raise ProblemsError(
+            [Problem(file, json_path([*here, "domain"]), str(err).strip("'\""), domain_name)]
+        ) from None
+    raw = dict(pre.options) if pre.domain else {**spec.options, **pre.options}
+    try:
+        options = domain.Options.model_validate(raw)
+    except ValidationError as err:
+        raise ProblemsError(
+            problems_from_validation(err, file, [*here, "options"], data=raw, model=domain.Options)
+        ) from None
+    problems = []
+    for j, name in enumerate(pre.subtasks):
+        path = json_path([*here, "subtasks", j])
+        missing = [h.source for h in (hierarchy, agent.hierarchy) if name not in h.subtasks]
+        if missing:
+            problems.append(Problem(file, path, f"{' and '.join(missing)} has no subtask {name!r}"))
+            continue
+        diffs = differences(
+            subtask_signature(hierarchy, name), subtask_signature(agent.hierarchy, name)
+        )
+        if diffs:
+            problems.append(
+                Problem(
+                    file,
+                    path,
+                    f"the model of {name!r} learned with {hierarchy.source} does not fit "
+                    f"{agent.hierarchy.source}: " + "; ".join(diffs),
+                    name,
+                )
+            )
+    if problems:
+        raise ProblemsError(problems)
+    return ResolvedPretrain(pre, hierarchy, hierarchy_file, domain, options)
+
+
 def _has_overrides(agent: AgentSpec) -> bool:
     return agent.overrides.model_dump(exclude_unset=True, exclude_none=True) not in (
         {},
@@ -282,9 +474,24 @@ def runnable_spec(experiment: Experiment) -> dict[str, Any]:
     hierarchy given by a file path made absolute."""
     data = experiment.spec.model_dump(mode="json", by_alias=True, exclude_none=True)
     files = {a.spec.label: a.hierarchy_file for a in experiment.agents}
-    data["agents"] = [a for a in data["agents"] if a["label"] in files]
+    # The resolved agents' specs: the command line may have added models to load.
+    data["agents"] = [
+        a.spec.model_dump(mode="json", by_alias=True, exclude_none=True) for a in experiment.agents
+    ]
+    resolved = {a.spec.label: a for a in experiment.agents}
     for agent in data["agents"]:
         written = agent["hierarchy"]
         if written.endswith(".json") or "/" in written:
             agent["hierarchy"] = str(files[agent["label"]])
+        pre = resolved[agent["label"]].pretrain
+        if pre is not None and "hierarchy" in agent["pretrain"]:
+            written = agent["pretrain"]["hierarchy"]
+            if written.endswith(".json") or "/" in written:
+                agent["pretrain"]["hierarchy"] = str(pre.hierarchy_file)
+        if "load_models" in agent:
+            folder = Path(agent["load_models"]["folder"])
+            if not folder.is_absolute():
+                beside = Path(experiment.source).parent / folder
+                folder = beside if not folder.exists() else folder
+            agent["load_models"]["folder"] = str(folder.resolve())
     return data

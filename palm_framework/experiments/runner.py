@@ -4,6 +4,11 @@ Randomness flows from the experiment's seed alone: trial ``t`` draws its task fr
 ``SeedSequence([seed, t])`` (the same task for every agent), and each agent's environment
 and planner/learner generators from streams keyed by the trial and the agent's label, so
 adding an agent or reordering them changes no one else's results.
+
+An agent may start from models: saved ones (``load_models``), ones learned first on other
+tasks (``pretrain``: training task ``i`` of trial ``t`` is drawn from
+``SeedSequence([seed, t, 3, agent, i])``, so it differs from every trial's task), and ones
+computed exactly (``given_models``).
 """
 
 from __future__ import annotations
@@ -22,6 +27,8 @@ from palm_framework.agent.palm import EpisodeResult, PalmAgent, PalmSettings
 from palm_framework.experiments.config import Experiment, ResolvedAgent, runnable_spec
 from palm_framework.experiments.stats import MeanCI, mean_ci
 from palm_framework.protocols import Task
+from palm_framework.transfer.store import ModelRecord, export_model, install
+from palm_framework.transfer.store import save_models as save
 
 COLUMNS = (
     "agent",
@@ -55,11 +62,55 @@ def make_agent(
     key = _label_key(agent.spec.label)
     seed = experiment.spec.seed
     env_rng = np.random.default_rng(np.random.SeedSequence([seed, trial, 1, key]))
-    settings = PalmSettings(agent.spec.wait_for_children, agent.spec.step_cap)
+    settings = PalmSettings(
+        agent.spec.wait_for_children, agent.spec.step_cap, frozenset(agent.spec.given_models)
+    )
     palm = PalmAgent(
         agent.hierarchy, task, registry, np.random.SeedSequence([seed, trial, 2, key]), settings
     )
+    for record in [*agent.loaded, *pretrained_models(experiment, agent, trial, registry)]:
+        install(palm, record)
     return palm, env_rng
+
+
+def pretrained_models(
+    experiment: Experiment, agent: ResolvedAgent, trial: int, registry: Any
+) -> list[ModelRecord]:
+    """The models of ``agent.spec.pretrain.subtasks`` after learning on its training tasks.
+
+    Models carry from one training task to the next, so ``tasks`` x ``episodes`` episodes
+    of experience go into them; they pass through the saved-model format, as files would.
+    """
+    pre = agent.pretrain
+    if pre is None:
+        return []
+    key = _label_key(agent.spec.label)
+    seed = experiment.spec.seed
+    settings = PalmSettings(agent.spec.wait_for_children, agent.spec.step_cap)
+    carried: list[ModelRecord] = []
+    for i in range(pre.spec.tasks):
+        task_rng = np.random.default_rng(np.random.SeedSequence([seed, trial, 3, key, i]))
+        task = pre.domain.sample_task(pre.options, task_rng)
+        learner = PalmAgent(
+            pre.hierarchy,
+            task,
+            registry,
+            np.random.SeedSequence([seed, trial, 4, key, i]),
+            settings,
+        )
+        for record in carried:
+            install(learner, record)
+        env_rng = np.random.default_rng(np.random.SeedSequence([seed, trial, 5, key, i]))
+        for _ in range(pre.spec.episodes):
+            learner.run_episode(env_rng)
+        carried = []
+        for model in learner.models.values():
+            if model.key[0] in pre.spec.subtasks:  # type: ignore[index]
+                content = export_model(learner, model)
+                if content is not None:
+                    source = f"pretraining task {i} of {agent.spec.label}"
+                    carried.append(ModelRecord(content, source))
+    return carried
 
 
 def run_trial(
@@ -68,8 +119,10 @@ def run_trial(
     trial: int,
     registry: Any,
     progress: Progress | None = None,
+    save_models: Path | None = None,
 ) -> Iterator[dict[str, Any]]:
-    """Yield one row per episode of ``agent`` in trial ``trial``."""
+    """Yield one row per episode of ``agent`` in trial ``trial``; then, with ``save_models``,
+    write its models to ``save_models/<agent>/trial-<trial>/``."""
     task = trial_task(experiment, trial)
     palm, env_rng = make_agent(experiment, agent, task, trial, registry)
     for episode in range(1, experiment.spec.episodes + 1):
@@ -87,15 +140,26 @@ def run_trial(
             "decisions": result.decisions,
             "reached_goal": int(result.reached_goal),
         }
+    if save_models is not None:
+        save(palm, model_folder(save_models, agent.spec.label, trial))
+
+
+def model_folder(root: Path, label: str, trial: int) -> Path:
+    """Where ``--save-models root`` puts the models of one agent's trial."""
+    return root / label / f"trial-{trial}"
 
 
 def run_experiment(
-    experiment: Experiment, registry: Any, out: Path, progress: Progress | None = None
+    experiment: Experiment,
+    registry: Any,
+    out: Path,
+    progress: Progress | None = None,
+    save_models: Path | None = None,
 ) -> Path:
     """Run every agent's trials, writing each episode's row to ``out/episodes.csv``.
 
     Every row is flushed as soon as its episode ends, so an interrupted run keeps every
-    finished episode.
+    finished episode.  With ``save_models``, each trial's models are written there as it ends.
     """
     out.mkdir(parents=True, exist_ok=True)
     (out / "experiment.json").write_text(
@@ -108,7 +172,8 @@ def run_experiment(
         handle.flush()
         for agent in experiment.agents:
             for trial in range(experiment.spec.trials):
-                for row in run_trial(experiment, agent, trial, registry, progress):
+                rows = run_trial(experiment, agent, trial, registry, progress, save_models)
+                for row in rows:
                     writer.writerow(row)
                     handle.flush()
     return path
@@ -153,6 +218,47 @@ def summarize(rows: list[dict[str, str]], last: int) -> list[AgentSummary]:
             reward = mean_ci([float(r["reward"]) for r in flat])
         settled = float(np.median([float(r["seconds"]) for r in flat])) * 1000
         out.append(AgentSummary(agent, len(finals), min(last, len(flat)), steps, reward, settled))
+    return out
+
+
+def settled_episode(rows: list[dict[str, str]]) -> int:
+    """The episode from which a trial's episodes all take as many steps as its last one and
+    reach the goal (1 if it never changes); ``rows`` are one trial's episodes."""
+    ordered = sorted(rows, key=lambda r: int(r["episode"]))
+    final = ordered[-1]["steps"]
+    settled = len(ordered) + 1
+    for row in reversed(ordered):
+        if str(row["steps"]) != str(final) or str(row["reached_goal"]) != "1":
+            break
+        settled = int(row["episode"])
+    return settled
+
+
+def settled_episodes(rows: list[dict[str, str]]) -> dict[str, list[int]]:
+    """Per agent, each trial's :func:`settled_episode`, in trial order."""
+    by: dict[str, dict[int, list[dict[str, str]]]] = {}
+    for row in rows:
+        by.setdefault(row["agent"], {}).setdefault(int(row["trial"]), []).append(row)
+    return {a: [settled_episode(t[k]) for k in sorted(t)] for a, t in by.items()}
+
+
+def early_and_cumulative(
+    rows: list[dict[str, str]], first: int
+) -> dict[str, tuple[MeanCI, MeanCI]]:
+    """Per agent, over trials: the mean reward of the first ``first`` episodes and the
+    cumulative reward at the last episode, each with a 95% confidence interval (the
+    jumpstart that transferred models give)."""
+    by: dict[str, dict[int, list[dict[str, str]]]] = {}
+    for row in rows:
+        by.setdefault(row["agent"], {}).setdefault(int(row["trial"]), []).append(row)
+    out = {}
+    for agent, trials in by.items():
+        early = [
+            float(np.mean([float(r["reward"]) for r in t if int(r["episode"]) <= first]))
+            for t in trials.values()
+        ]
+        total = [sum(float(r["reward"]) for r in t) for t in trials.values()]
+        out[agent] = (mean_ci(early), mean_ci(total))
     return out
 
 

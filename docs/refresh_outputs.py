@@ -1,0 +1,50 @@
+"""Re-run every command output the docs quote as checked, and paste what it prints now.
+
+    python docs/refresh_outputs.py
+
+tests/test_docs.py fails when a quoted output goes stale; this rewrites the
+``<!-- checked-output -->`` blocks (excerpts are left for a person to edit). Commands run
+from the repository root with only the built-in plugins, as the test runs them.
+"""
+
+from __future__ import annotations
+
+import os
+import re
+import shlex
+import subprocess
+import sys
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parent.parent
+BUILT_INS = "brtdp,e3,hierarchies,rmax,taxi,uct,value_iteration"
+#: How the quoted outputs show the repository's path.
+SHOWN_ROOT = "."
+BLOCK = re.compile(r"(<!-- checked-output -->\s*\n```[^\n]*\n)(\$ palm [^\n]*)\n(.*?)(\n```)", re.S)
+
+
+def run(command: str) -> str:
+    """What ``command`` (a ``palm ...`` line) prints, stdout then stderr, paths shown short."""
+    done = subprocess.run(
+        [sys.executable, "-m", "palm_framework.cli", *shlex.split(command)[1:]],
+        capture_output=True,
+        text=True,
+        cwd=ROOT,
+        env={**os.environ, "PALM_PLUGINS": BUILT_INS},
+        timeout=300,
+    )
+    return (done.stdout + done.stderr).replace(str(ROOT), SHOWN_ROOT).rstrip("\n")
+
+
+def refresh(page: Path) -> bool:
+    text = page.read_text(encoding="utf-8")
+    new = BLOCK.sub(lambda m: f"{m[1]}{m[2]}\n{run(m[2][2:])}{m[4]}", text)
+    if new != text:
+        page.write_text(new, encoding="utf-8")
+    return new != text
+
+
+if __name__ == "__main__":
+    for page in sorted((ROOT / "docs").glob("*.md")):
+        if refresh(page):
+            print(f"updated {page.relative_to(ROOT)}")

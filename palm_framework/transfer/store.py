@@ -1,0 +1,400 @@
+"""Model files: one learned subtask model as versioned JSON, written after a run, read back.
+
+Format ``palm-model/1`` (one file per lifted-subtask model, ``<label>.model.json``)::
+
+    {"format": "palm-model/1",
+     "hierarchy": "taxi-expert", "domain": "taxi",
+     "subtask": "navigate", "args": ["R"], "label": "navigate(R)",
+     "signature": {...},             # see palm_framework.transfer.signature
+     "learner": {"name": "rmax", "settings": {"m": 5, ...}},
+     "states": [{"key": [0, 3], "ending": "running", "children": [["north", []], ...]}, ...],
+     "counts": {"format": "rmax-counts/1", "m": 5, "vmax": 10.0,
+                "pairs": [{"state": [0, 3], "action": ["north", []], "n": 5,
+                           "outcomes": [{"next": [0, 4], "k": 1, "count": 5,
+                                         "reward_sum": 0.0}]}, ...]}}
+
+States and children are written as their keys (JSON lists for tuples), never as the ids an
+agent interned them to, so a file loads into any agent: the keys are interned afresh.  A
+child key is ``[task, [argument values]]``; ``"$p"`` stands for a parameter the model is
+shared across.
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass
+from pathlib import Path
+from typing import TYPE_CHECKING, Any, Literal
+
+from pydantic import BaseModel, ConfigDict, Field, ValidationError
+
+from palm_framework.abstract_space import Ending
+from palm_framework.errors import Problem, ProblemsError, problems_from_validation
+from palm_framework.hierarchy.loader import Hierarchy, read_json
+from palm_framework.transfer.keys import key_from_json, key_to_json
+from palm_framework.transfer.signature import differences, subtask_signature
+
+if TYPE_CHECKING:
+    from palm_framework.agent.palm import PalmAgent, SubtaskModel
+
+FORMAT = "palm-model/1"
+SUFFIX = ".model.json"
+_ENDINGS = {"running": Ending.RUNNING, "goal": Ending.GOAL, "failure": Ending.FAILURE}
+
+
+class _Strict(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+
+
+class OutcomeEntry(_Strict):
+    next: Any
+    k: int = Field(ge=1)
+    count: int = Field(ge=1)
+    reward_sum: float
+
+
+class PairEntry(_Strict):
+    state: Any
+    action: Any
+    n: int = Field(ge=1)
+    outcomes: list[OutcomeEntry] = Field(min_length=1)
+
+
+class Counts(_Strict):
+    format: str
+    m: int
+    vmax: float
+    pairs: list[PairEntry]
+
+
+class StateEntry(_Strict):
+    key: Any
+    ending: Literal["running", "goal", "failure"]
+    children: list[Any] = Field(default_factory=list)
+
+
+class LearnerEntry(_Strict):
+    name: str
+    settings: dict[str, Any] = Field(default_factory=dict)
+
+
+class ModelFile(_Strict):
+    """The shape of a ``palm-model/1`` file."""
+
+    format: Literal["palm-model/1"]
+    hierarchy: str
+    domain: str
+    subtask: str
+    args: list[Any]
+    label: str
+    signature: dict[str, Any]
+    learner: LearnerEntry
+    states: list[StateEntry]
+    counts: Counts
+
+
+@dataclass
+class ModelRecord:
+    """A model file's content and where it came from (for messages)."""
+
+    data: ModelFile
+    source: str
+
+    @property
+    def subtask(self) -> str:
+        return self.data.subtask
+
+    @property
+    def key(self) -> tuple[str, tuple[Any, ...]]:
+        return (self.data.subtask, tuple(key_from_json(a) for a in self.data.args))
+
+
+# --------------------------------------------------------------------------- writing
+
+
+def export_model(agent: PalmAgent, model: SubtaskModel) -> ModelFile | None:
+    """The file content of one of ``agent``'s models; None if its learner cannot export
+    (a given model is not learned, so it is not saved)."""
+    export = getattr(model.learner, "export_counts", None)
+    if export is None:
+        return None
+    name, args = model.key  # type: ignore[misc]
+    space = model.space
+    counts = export()
+    states = []
+    for sid, key in enumerate(space.state_keys):
+        states.append(
+            StateEntry(
+                key=key_to_json(key),
+                ending=space.endings[sid].name.lower(),  # type: ignore[arg-type]
+                children=[key_to_json(space.action_keys[a]) for a in space.applicable[sid]],
+            )
+        )
+    pairs = [
+        PairEntry(
+            state=key_to_json(space.state_keys[p["state"]]),
+            action=key_to_json(space.action_keys[p["action"]]),
+            n=p["n"],
+            outcomes=[
+                OutcomeEntry(
+                    next=key_to_json(space.state_keys[o["next"]]),
+                    k=o["k"],
+                    count=o["count"],
+                    reward_sum=o["reward_sum"],
+                )
+                for o in p["outcomes"]
+            ],
+        )
+        for p in counts["pairs"]
+    ]
+    hierarchy = agent.hierarchy
+    settings = getattr(model.learner, "settings", None)
+    return ModelFile(
+        format=FORMAT,
+        hierarchy=hierarchy.name,
+        domain=hierarchy.domain_name,
+        subtask=name,
+        args=[key_to_json(a) for a in args],
+        label=model_label(model.key),
+        signature=subtask_signature(hierarchy, name),
+        learner=LearnerEntry(
+            name=hierarchy.subtasks[name].learner.name,
+            settings=settings.model_dump(mode="json") if isinstance(settings, BaseModel) else {},
+        ),
+        states=states,
+        counts=Counts(format=counts["format"], m=counts["m"], vmax=counts["vmax"], pairs=pairs),
+    )
+
+
+def save_models(agent: PalmAgent, folder: Path) -> list[Path]:
+    """Write every learned model of ``agent`` to ``folder``; return the files written."""
+    folder.mkdir(parents=True, exist_ok=True)
+    written = []
+    for model in agent.models.values():
+        content = export_model(agent, model)
+        if content is None:
+            continue
+        path = folder / f"{content.label}{SUFFIX}"
+        path.write_text(dump_model(content), encoding="utf-8")
+        written.append(path)
+    return written
+
+
+def dump_model(content: ModelFile) -> str:
+    """The file's text: one line per state and per counted pair, so it diffs well."""
+    data = content.model_dump(mode="json")
+    counts = data.pop("counts")
+    states = data.pop("states")
+    pairs = counts.pop("pairs")
+    head = json.dumps(data, indent=1)[:-2]
+    parts = [
+        head + ",",
+        ' "states": [',
+        ",\n".join("  " + json.dumps(s) for s in states),
+        " ],",
+        ' "counts": ' + json.dumps(counts)[:-1] + ', "pairs": [',
+        ",\n".join("  " + json.dumps(p) for p in pairs),
+        " ]}",
+        "}",
+    ]
+    return "\n".join(parts) + "\n"
+
+
+def model_label(key: Any) -> str:
+    name, args = key
+    return f"{name}({', '.join(map(str, args))})" if args else str(name)
+
+
+# --------------------------------------------------------------------------- reading
+
+
+def read_model_file(path: Path) -> ModelRecord:
+    """One model file, its shape checked; bad files raise ProblemsError with JSON paths."""
+    data = read_json(path)
+    if isinstance(data, dict) and data.get("format") not in (FORMAT, None):
+        raise ProblemsError(
+            [
+                Problem(
+                    str(path),
+                    "format",
+                    f"unsupported model format {data.get('format')!r}; this version reads "
+                    f"{FORMAT!r}",
+                )
+            ]
+        )
+    try:
+        content = ModelFile.model_validate(data)
+    except ValidationError as err:
+        raise ProblemsError(
+            problems_from_validation(err, str(path), data=data, model=ModelFile)
+        ) from None
+    return ModelRecord(content, str(path))
+
+
+def read_model_folder(
+    folder: Path, subtasks: list[str] | None, file: str, where: str
+) -> list[ModelRecord]:
+    """Every model file in ``folder`` (only those of ``subtasks`` when given).
+
+    ``file`` and ``where`` say who named the folder, for the messages.
+    """
+    if not folder.is_dir():
+        raise ProblemsError([Problem(file, where, "no such folder of model files", str(folder))])
+    paths = sorted(folder.glob(f"*{SUFFIX}"))
+    if not paths:
+        inner = sorted({p.parent for p in folder.glob(f"**/*{SUFFIX}")})
+        hint = "; model files are in: " + ", ".join(str(p) for p in inner[:6]) if inner else ""
+        raise ProblemsError(
+            [Problem(file, where, f"no *{SUFFIX} files in this folder{hint}", str(folder))]
+        )
+    problems: list[Problem] = []
+    records = []
+    for path in paths:
+        try:
+            records.append(read_model_file(path))
+        except ProblemsError as err:
+            problems.extend(err.problems)
+    if problems:
+        raise ProblemsError(problems)
+    if subtasks is not None:
+        found = {r.subtask for r in records}
+        missing = [s for s in subtasks if s not in found]
+        if missing:
+            raise ProblemsError(
+                [
+                    Problem(
+                        file,
+                        where,
+                        f"no model of {', '.join(missing)} in {folder}; it holds models of "
+                        f"{', '.join(sorted(found))}",
+                    )
+                ]
+            )
+        records = [r for r in records if r.subtask in subtasks]
+    return records
+
+
+def check_records(
+    records: list[ModelRecord], hierarchy: Hierarchy, named: bool
+) -> tuple[list[ModelRecord], list[Problem]]:
+    """The records that fit ``hierarchy``, and a problem for each that does not.
+
+    A model of a subtask the hierarchy no longer has is a problem only when it was asked for
+    by name (``named``); otherwise it is left out, like a removed child's transitions.
+    """
+    fit, problems = [], []
+    for record in records:
+        name = record.subtask
+        if name not in hierarchy.subtasks:
+            if named:
+                problems.append(
+                    Problem(
+                        record.source,
+                        "subtask",
+                        f"{hierarchy.source} has no subtask {name!r}",
+                        name,
+                    )
+                )
+            continue
+        diffs = differences(record.data.signature, subtask_signature(hierarchy, name))
+        spec = hierarchy.subtasks[name]
+        own = [p for p, _ in spec.params if p not in spec.share_model_across]
+        if len(record.data.args) != len(own):
+            diffs.append(f"{len(record.data.args)} model argument(s) saved, {len(own)} expected")
+        if diffs:
+            problems.append(
+                Problem(
+                    record.source,
+                    "signature",
+                    f"the saved model of {record.data.label} does not fit subtask {name!r} of "
+                    f"{hierarchy.source}: " + "; ".join(diffs),
+                )
+            )
+        else:
+            fit.append(record)
+    return fit, problems
+
+
+# --------------------------------------------------------------------------- installing
+
+
+@dataclass(frozen=True)
+class Installed:
+    """What loading one model kept and what it discarded."""
+
+    label: str
+    pairs: int
+    dropped_pairs: int
+    dropped_children: tuple[str, ...]
+
+
+def install(agent: PalmAgent, record: ModelRecord) -> Installed:
+    """Put ``record``'s model into ``agent`` (replacing any model of the same key).
+
+    Transitions through a child the subtask no longer has are discarded, and that child is
+    removed from every state's applicable children; everything else loads as saved.
+    """
+    data = record.data
+    spec = agent.hierarchy.subtasks[data.subtask]
+    children = {c.task for c in spec.children}
+    model = agent.make_model(spec, record.key, data.label)
+    load = getattr(model.learner, "load_counts", None)
+    if load is None:
+        raise ProblemsError(
+            [Problem(record.source, "learner", f"learner {data.learner.name!r} cannot load models")]
+        )
+    space = model.space
+    dropped: set[str] = set()
+
+    def kept(child: Any) -> bool:
+        task = child[0] if isinstance(child, list) and child else None
+        if task in children:
+            return True
+        dropped.add(str(task))
+        return False
+
+    ids: dict[Any, int] = {}
+    for entry in data.states:
+        key = key_from_json(entry.key)
+        actions = [space.action_id(key_from_json(c)) for c in entry.children if kept(c)]
+        ids[key] = space.observe(key, _ENDINGS[entry.ending], actions)
+    pairs = []
+    for pair in data.counts.pairs:
+        if not kept(pair.action):
+            continue
+        try:
+            pairs.append(
+                {
+                    "state": ids[key_from_json(pair.state)],
+                    "action": space.action_id(key_from_json(pair.action)),
+                    "n": pair.n,
+                    "outcomes": [
+                        {
+                            "next": ids[key_from_json(o.next)],
+                            "k": o.k,
+                            "count": o.count,
+                            "reward_sum": o.reward_sum,
+                        }
+                        for o in pair.outcomes
+                    ],
+                }
+            )
+        except KeyError as err:
+            raise ProblemsError(
+                [
+                    Problem(
+                        record.source,
+                        "counts.pairs",
+                        f"a pair names the state {err.args[0]!r}, which is not in 'states'",
+                    )
+                ]
+            ) from None
+    counts = data.counts
+    try:
+        load({"format": counts.format, "m": counts.m, "vmax": counts.vmax, "pairs": pairs})
+    except ValueError as err:
+        raise ProblemsError([Problem(record.source, "counts", str(err))]) from None
+    agent.models[record.key] = model
+    return Installed(
+        data.label, len(pairs), len(data.counts.pairs) - len(pairs), tuple(sorted(dropped))
+    )
