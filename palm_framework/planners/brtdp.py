@@ -7,7 +7,8 @@ with weight ``P(s', k) gamma**k (U(s') - L(s'))``; it ends where that weighted g
 below the start's gap over ``tau``, or after ``trial_depth`` steps, and then backs up both
 bounds in reverse along its path.  Trials run until the start's gap is below ``epsilon`` or
 ``max_trials`` were run; the decision is greedy by the lower bound (whose greedy policy is
-worth at least ``L``, so it is ``epsilon``-optimal once converged) or by the upper one.
+worth at least ``L``, so it is ``epsilon``-optimal once converged) or by the upper one (then
+trials go on until that action's own gap is closed, which makes it ``epsilon``-optimal too).
 
 **Initial bounds.**  Rewards are at most ``a`` on transitions between live states and at most
 ``b`` on a transition into an absorbing state, and each transition lasts ``k >= 1`` steps, so
@@ -32,6 +33,10 @@ bound is clamped to the new constants (a minimum of valid upper bounds is valid)
 constants loosened, in which case all bounds restart from them.  When an R-MAX pair becomes
 known its optimistic value usually drops, so the upper bounds mostly survive and the lower
 bounds are reset only where they relied on the old optimism.
+
+**What is cached.**  Bounds, rows and predecessor links per model, and the decision of every
+state whose trials converged, until the version changes: within a version ``V*`` stays put,
+so a decision proven ``epsilon``-optimal stays so, and deciding there again is a lookup.
 """
 
 from __future__ import annotations
@@ -69,7 +74,10 @@ class BRTDPSettings(BaseModel):
         1e-3,
         gt=0.0,
         allow_inf_nan=False,
-        description="Stop the trials when U - L at the decision state is below this.",
+        description=(
+            "Stop the trials when the decision is this close to optimal: U - L at the state "
+            "(act_on lower), or Q_U - Q_L of the U-greedy action (upper)."
+        ),
     )
     tau: float = Field(
         10.0,
@@ -103,6 +111,7 @@ class BoundsReport:
     upper: float
     converged: bool
     states: int  # states with a row (whose outcomes were read)
+    cached: bool = False  # the decision of an earlier converged plan at this state
 
 
 class _Row:
@@ -154,6 +163,7 @@ class _Entry:
     """One model's bounds, rows and predecessor links, and the version they are valid for."""
 
     __slots__ = (
+        "decisions",
         "gamma",
         "high_abs",
         "high_live",
@@ -190,6 +200,8 @@ class _Entry:
         self.scanned: set[int] = set()
         self.high_live = self.high_abs = -math.inf
         self.low_live = self.low_abs = math.inf
+        #: converged decisions of this version (see BRTDP.plan)
+        self.decisions: dict[int, int] = {}
 
     def restart_values(self) -> None:
         """Every bound back to the constants (absorbing states stay at 0)."""
@@ -228,28 +240,43 @@ class BRTDP:
     # ------------------------------------------------------------------ public
 
     def plan(self, model: LearnedModel, state: int) -> int:
-        """The action greedy by the chosen bound at ``state``, after closing its gap."""
+        """The action greedy by the chosen bound at ``state``, after closing its gap.
+
+        A decision made with the gap closed is kept until the model's version changes (see
+        the module docstring), so deciding there again is a dictionary lookup.
+        """
+        entry = self._cache.get(id(model))
+        if entry is not None and entry.version == model.version and entry.ref() is model:
+            action = entry.decisions.get(state)
+            if action is not None:
+                lo, up = entry.lo[state], entry.up[state]
+                self.last_report = BoundsReport(0, lo, up, True, len(entry.rows) - 1, True)
+                return action
         actions = self._check_root(model, state)
         if len(actions) == 1:  # nothing to choose: no trials
             self.last_report = None
             return int(actions[0])
-        entry, row = self._solve(model, state)
-        by_upper = self.settings.act_on == "upper"
-        values = entry.up if by_upper else entry.lo
-        default = entry.up0 if by_upper else entry.lo0
-        qs = [
-            r + sum(w * values.get(y, default) for w, y in succ)
-            for r, succ in zip(row.rewards, row.succ, strict=True)
-        ]
-        best = max(qs)
-        tied = [i for i, q in enumerate(qs) if q >= best - TIE_TOLERANCE]
-        pick = tied[0] if len(tied) == 1 else tied[int(self._draw() * len(tied))]
-        return row.actions[pick]
+        entry, row, greedy_up = self._solve(model, state)
+        if self.settings.act_on == "upper":
+            action = row.actions[greedy_up]  # the action whose own gap the trials closed
+        else:
+            lo, lo0 = entry.lo, entry.lo0
+            qs = [
+                r + sum(w * lo.get(y, lo0) for w, y in succ)
+                for r, succ in zip(row.rewards, row.succ, strict=True)
+            ]
+            best = max(qs)
+            tied = [i for i, q in enumerate(qs) if q >= best - TIE_TOLERANCE]
+            pick = tied[0] if len(tied) == 1 else tied[int(self._draw() * len(tied))]
+            action = row.actions[pick]
+        if self.last_report is not None and self.last_report.converged:
+            entry.decisions[state] = action
+        return action
 
     def bounds(self, model: LearnedModel, state: int) -> tuple[float, float]:
         """``(L, U)`` at ``state`` after running trials there as ``plan`` would."""
         self._check_root(model, state)
-        entry, _ = self._solve(model, state)
+        entry, _, _ = self._solve(model, state)
         return entry.lo[state], entry.up[state]
 
     def known_bounds(self, model: LearnedModel) -> dict[int, tuple[float, float]]:
@@ -271,8 +298,15 @@ class BRTDP:
             raise ValueError(f"state {state} has no applicable actions: cannot plan there")
         return actions
 
-    def _solve(self, model: LearnedModel, state: int) -> tuple[_Entry, _Row]:
-        """Bring the entry to the model's version, then run trials from ``state``."""
+    def _solve(self, model: LearnedModel, state: int) -> tuple[_Entry, _Row, int]:
+        """Bring the entry to the model's version, then run trials from ``state``.
+
+        Returns the entry, the state's row and its U-greedy action (a row position).
+        Trials stop when the decision is ``epsilon``-optimal: with ``act_on="lower"`` when
+        ``U - L`` at the state is below ``epsilon`` (the L-greedy action is worth at least
+        ``L``); with ``"upper"`` when the U-greedy action's own ``Q_U - Q_L`` is (a closed gap
+        at the state says nothing of an action whose optimism was never checked).
+        """
         entry = self._entry(model)
         if entry.version != model.version:
             self._new_version(entry, model, state)
@@ -282,18 +316,27 @@ class BRTDP:
         if not isinstance(row, _Row):
             row = self._build(entry, model, state)
             assert isinstance(row, _Row)  # _check_root saw actions
-        self._backup(entry, state, row)
         eps = self.settings.epsilon
+        by_upper = self.settings.act_on == "upper"
         up, lo = entry.up, entry.lo
         trials, cap = 0, self.settings.max_trials
-        while up[state] - lo[state] >= eps and trials < cap:
+        greedy = self._backup(entry, state, row)
+        while True:
+            if by_upper:
+                q_lo = row.rewards[greedy] + sum(
+                    w * lo.get(y, entry.lo0) for w, y in row.succ[greedy]
+                )
+                done = up[state] - q_lo < eps
+            else:
+                done = up[state] - lo[state] < eps
+            if done or trials >= cap:
+                break
             self._trial(entry, model, state)
             trials += 1
+            greedy = self._backup(entry, state, row)
         self.trials += trials
-        self.last_report = BoundsReport(
-            trials, lo[state], up[state], up[state] - lo[state] < eps, len(entry.rows) - 1
-        )
-        return entry, row
+        self.last_report = BoundsReport(trials, lo[state], up[state], done, len(entry.rows) - 1)
+        return entry, row, greedy
 
     def _backup(self, entry: _Entry, state: int, row: _Row) -> int:
         """Set both bounds of ``state`` to their Bellman backups; return the U-greedy action."""
@@ -407,6 +450,7 @@ class BRTDP:
             entry.forget_all()
         entry.gamma = gamma
         entry.version = model.version
+        entry.decisions = {}
         changed: list[int] = []
         for s, old in list(entry.rows.items()):
             if s == IMAGINED:

@@ -3,16 +3,26 @@
 The learned model is used as a generative sampler: a simulated step draws one outcome of the
 chosen pair by its probabilities, so an unknown R-MAX pair draws its imagined transition (the
 optimistic ``vmax``, then the absorbing imagined state) and R-MAX's optimism is kept.  A
-simulation runs until an absorbing state (terminal, action-less or imagined) or until
-``depth`` decisions, whichever comes first; the return is discounted by ``gamma ** k`` per
-multi-time outcome, and cut-off simulations are worth 0 beyond the depth limit.
+simulation runs until an absorbing state (terminal, action-less or imagined) or for ``depth``
+decisions; its return is discounted by ``gamma ** k`` per multi-time outcome and is 0 beyond
+the depth limit.  Every state a simulation passes is expanded (its untried actions are tried
+first, in a seeded random order), then UCB1 picks actions; the decision is the root action
+of best mean return.
 
-The search graph is keyed by ``(state, remaining depth)``, not by the path: the value of a
-depth-limited problem depends only on those two, so transpositions share their statistics
-soundly and the graph has at most ``states x depth`` nodes.  Statistics live in flat lists
-indexed by node and pair rather than in node objects.  They stay valid while the model's
-version is unchanged, so with ``reuse_tree`` the simulations of earlier decisions count
-towards later ones, and deciding again at a state already searched enough costs nothing.
+Nodes are not paths.  With ``transpositions="state"`` (the default) a node is a state, and
+every visit of it, at any depth, feeds its statistics: on the cyclic models of PALM (a taxi
+driving around) this learns far faster than a tree, at the price of mixing horizons.  With
+``"state_and_depth"`` a node is a state and the decisions left, which is exactly the
+depth-limited problem UCT's analysis speaks of; transpositions are still shared soundly.
+Statistics live in flat lists indexed by node and pair rather than in node objects.
+
+**What is cached.**  Statistics are valid while the model's version is unchanged, so with
+``reuse_tree`` they persist across decisions and every decision adds ``rollouts`` more
+simulations to them (a state decided again and again under a settled model keeps improving).
+Decisions themselves are not cached: a UCT choice is a noisy estimate, and freezing one per
+version can freeze a wrong one for good, such as driving into a wall forever.  A new version
+drops the statistics; per-state samplers are kept and reused while the model hands out
+equal outcomes.
 """
 
 from __future__ import annotations
@@ -44,11 +54,11 @@ class UCTSettings(BaseModel):
     model_config = ConfigDict(extra="forbid", strict=True)
 
     rollouts: int = Field(
-        500,
+        50,
         ge=1,
         description=(
-            "Simulations from the decision state per decision; with reuse_tree, those it "
-            "already had under the same model version count."
+            "Simulations from the decision state per decision (with reuse_tree they add to "
+            "those of earlier decisions under the same model version)."
         ),
     )
     depth: int = Field(
@@ -68,8 +78,8 @@ class UCTSettings(BaseModel):
     transpositions: Literal["state", "state_and_depth"] = Field(
         "state",
         description=(
-            "Share statistics between visits of a state at any depth (fast on cyclic models) "
-            "or only at the same remaining depth (the sound finite-horizon search)."
+            "Nodes are states, shared by visits at any depth (fast on cyclic models), or "
+            "(state, decisions left), the sound depth-limited search."
         ),
     )
     reuse_tree: bool = Field(
