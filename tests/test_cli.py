@@ -93,8 +93,12 @@ def test_presets_and_plugins_are_listed() -> None:
         assert name in presets.stdout
     plugins = palm("plugins")
     assert plugins.returncode == 0
-    for name in ("taxi", "value_iteration", "rmax", "max_sweeps", "vmax", "palm-framework"):
-        assert name in plugins.stdout
+    listed = plugins.stdout
+    for name in ("taxi", "taxi-fuel", "value_iteration", "uct", "brtdp", "rmax", "e3"):
+        assert f" {name}  (" in listed, name
+    for setting in ("max_sweeps:", "rollouts:", "epsilon:", "vmax:", "refresh:", "m: int"):
+        assert setting in listed, setting
+    assert "palm-framework" in listed
 
 
 def test_show_grounds_a_hierarchy_on_a_task() -> None:
