@@ -21,7 +21,8 @@ from palm_framework.hierarchy.loader import check_hierarchy, read_json
 from palm_framework.learners.rmax import RMax, RMaxSettings
 from palm_framework.planners import brtdp as brtdp_module
 from palm_framework.planners import uct as uct_module
-from palm_framework.planners.brtdp import BRTDP, STRONG_CACHE_SIZE, BRTDPSettings
+from palm_framework.planners.brtdp import BRTDP, BRTDPSettings
+from palm_framework.planners.model_cache import STRONG_CACHE_SIZE
 from palm_framework.plugins import PluginRegistry, load_plugins
 from palm_framework.protocols import (
     IMAGINED,
@@ -411,7 +412,7 @@ def test_bounds_are_kept_per_model_and_dropped_with_it() -> None:
     assert planner.plan(a, 0) == 0 and planner.last_report.trials == 0
     del a, b
     gc.collect()
-    assert planner._cache == {}
+    assert len(planner._models) == 0
 
 
 def test_models_without_weak_references_are_cached_boundedly() -> None:
@@ -419,7 +420,7 @@ def test_models_without_weak_references_are_cached_boundedly() -> None:
     models = [_NoWeakref(palm_like_chain(3)) for _ in range(STRONG_CACHE_SIZE + 5)]
     for model in models:
         assert planner.plan(model, 0) == 0
-    assert len(planner._cache) == STRONG_CACHE_SIZE
+    assert len(planner._models) == STRONG_CACHE_SIZE
 
 
 def test_registers_through_pluggy_and_the_plugin_loader() -> None:

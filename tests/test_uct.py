@@ -24,7 +24,8 @@ from palm_framework.agent.palm import PalmAgent
 from palm_framework.domains.taxi import TaxiDomain, TaxiOptions
 from palm_framework.errors import ProblemsError
 from palm_framework.planners import uct as uct_module
-from palm_framework.planners.uct import STRONG_CACHE_SIZE, UCT, UCTSettings
+from palm_framework.planners.model_cache import STRONG_CACHE_SIZE
+from palm_framework.planners.uct import UCT, UCTSettings
 from palm_framework.protocols import IMAGINED, Outcome, Planner
 
 
@@ -181,7 +182,7 @@ def test_statistics_are_kept_per_model_and_dropped_with_it() -> None:
     assert planner.plan(a, 0) == 0 and planner.last_report.root_visits == 100
     del a, b
     gc.collect()
-    assert planner._cache == {}
+    assert len(planner._models) == 0
 
 
 # --------------------------------------------------------------------------- plumbing
@@ -221,7 +222,7 @@ def test_models_without_weak_references_are_cached_boundedly() -> None:
     models = [_NoWeakref(palm_like_chain(3)) for _ in range(STRONG_CACHE_SIZE + 5)]
     for model in models:
         assert planner.plan(model, 0) == 0
-    assert len(planner._cache) == STRONG_CACHE_SIZE
+    assert len(planner._models) == STRONG_CACHE_SIZE
 
 
 def test_registers_through_pluggy_and_the_plugin_loader() -> None:

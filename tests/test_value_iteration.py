@@ -13,8 +13,8 @@ from pydantic import ValidationError
 
 from palm_framework import hookspecs
 from palm_framework.planners import value_iteration as vi_module
+from palm_framework.planners.model_cache import STRONG_CACHE_SIZE
 from palm_framework.planners.value_iteration import (
-    STRONG_CACHE_SIZE,
     PlanReport,
     ValueIteration,
     ValueIterationSettings,
@@ -283,7 +283,7 @@ def test_cache_does_not_keep_models_alive() -> None:
     for _ in range(10):
         vi.plan(chain(3), 0)
     gc.collect()
-    assert len(vi._cache) == 0
+    assert len(vi._models) == 0
 
 
 def test_unreferenceable_models_are_cached_boundedly() -> None:
@@ -293,7 +293,7 @@ def test_unreferenceable_models_are_cached_boundedly() -> None:
         m = _NoWeakref(chain(3))
         models.append(m)
         assert vi.plan(m, 0) == 1
-    assert len(vi._cache) == STRONG_CACHE_SIZE
+    assert len(vi._models) == STRONG_CACHE_SIZE
     assert vi.plan(models[-1], 0) == 1 and vi.last_report.cached
     vi.plan(models[0], 0)  # evicted: planned again
     assert not vi.last_report.cached

@@ -42,8 +42,6 @@ so a decision proven ``epsilon``-optimal stays so, and deciding there again is a
 from __future__ import annotations
 
 import math
-import weakref
-from collections import OrderedDict
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import Any, Literal
@@ -52,6 +50,7 @@ import numpy as np
 from pydantic import BaseModel, ConfigDict, Field
 
 from palm_framework.hookspecs import hookimpl
+from palm_framework.planners.model_cache import ModelCache
 from palm_framework.protocols import IMAGINED, LearnedModel, Outcome
 
 #: Actions whose value by the acting bound is within this of the best count as tied.
@@ -59,8 +58,6 @@ TIE_TOLERANCE = 1e-9
 #: A bound violating ``U >= T U`` by less than this (relative to the bounds' scale) is kept;
 #: the error this allows is at most that over ``1 - gamma``.
 REPAIR_TOLERANCE = 1e-10
-#: Models that cannot be weakly referenced are kept in a cache of at most this many.
-STRONG_CACHE_SIZE = 32
 #: Uniform draws fetched from the generator at a time.
 _DRAWS = 4096
 
@@ -180,8 +177,7 @@ class _Entry:
         "version",
     )
 
-    def __init__(self, ref: Callable[[], Any]) -> None:
-        self.ref = ref
+    def __init__(self) -> None:
         self.forget_all()
 
     def forget_all(self) -> None:
@@ -210,18 +206,6 @@ class _Entry:
         self.lo = dict.fromkeys(zeros, 0.0)
 
 
-class _StrongRef:
-    """Stands in for a weak reference to a model that cannot be weakly referenced."""
-
-    __slots__ = ("obj",)
-
-    def __init__(self, obj: Any) -> None:
-        self.obj = obj
-
-    def __call__(self) -> Any:
-        return self.obj
-
-
 class BRTDP:
     """Bounded RTDP with bounds kept per model; see the module docstring."""
 
@@ -232,8 +216,7 @@ class BRTDP:
         self.rng = rng
         self.last_report: BoundsReport | None = None
         self.trials = 0
-        self._cache: dict[int, _Entry] = {}
-        self._strong: OrderedDict[int, None] = OrderedDict()
+        self._models: ModelCache[_Entry] = ModelCache(_Entry)
         self._draws: list[float] = []
         self._next_draw = 0
 
@@ -245,8 +228,8 @@ class BRTDP:
         A decision made with the gap closed is kept until the model's version changes (see
         the module docstring), so deciding there again is a dictionary lookup.
         """
-        entry = self._cache.get(id(model))
-        if entry is not None and entry.version == model.version and entry.ref() is model:
+        entry = self._models.get(model)
+        if entry is not None and entry.version == model.version:
             action = entry.decisions.get(state)
             if action is not None:
                 lo, up = entry.lo[state], entry.up[state]
@@ -281,8 +264,8 @@ class BRTDP:
 
     def known_bounds(self, model: LearnedModel) -> dict[int, tuple[float, float]]:
         """``(L, U)`` of every state this planner holds bounds for under ``model``."""
-        entry = self._cache.get(id(model))
-        if entry is None or entry.ref() is not model:
+        entry = self._models.get(model)
+        if entry is None:
             return {}
         states = (set(entry.up) | set(entry.lo) | set(entry.rows)) - {IMAGINED}
         return {s: (entry.lo.get(s, entry.lo0), entry.up.get(s, entry.up0)) for s in states}
@@ -307,7 +290,7 @@ class BRTDP:
         ``L``); with ``"upper"`` when the U-greedy action's own ``Q_U - Q_L`` is (a closed gap
         at the state says nothing of an action whose optimism was never checked).
         """
-        entry = self._entry(model)
+        entry = self._models.entry(model)
         if entry.version != model.version:
             self._new_version(entry, model, state)
         elif self.settings.initial_bounds == "reachable" and state not in entry.scanned:
@@ -578,33 +561,6 @@ class BRTDP:
                 "no finite value bounds: with gamma = 1 rewards between live states must be 0"
             )
         return up0, lo0
-
-    def _entry(self, model: LearnedModel) -> _Entry:
-        """This model's entry, made on first sight; dropped when the model dies."""
-        key = id(model)
-        entry = self._cache.get(key)
-        if entry is not None and entry.ref() is model:
-            if key in self._strong:
-                self._strong.move_to_end(key)
-            return entry
-        cache = self._cache
-
-        def forget(ref: weakref.ref[Any], key: int = key) -> None:
-            found = cache.get(key)
-            if found is not None and found.ref is ref:
-                del cache[key]
-
-        try:
-            ref: Callable[[], Any] = weakref.ref(model, forget)
-        except TypeError:
-            ref = _StrongRef(model)
-            self._strong[key] = None
-            self._strong.move_to_end(key)
-            while len(self._strong) > STRONG_CACHE_SIZE:
-                old, _ = self._strong.popitem(last=False)
-                cache.pop(old, None)
-        entry = cache[key] = _Entry(ref)
-        return entry
 
 
 @hookimpl

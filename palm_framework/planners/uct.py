@@ -28,9 +28,7 @@ equal outcomes.
 from __future__ import annotations
 
 import math
-import weakref
 from bisect import bisect_right
-from collections import OrderedDict
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from itertools import accumulate
@@ -40,10 +38,9 @@ import numpy as np
 from pydantic import BaseModel, ConfigDict, Field
 
 from palm_framework.hookspecs import hookimpl
+from palm_framework.planners.model_cache import ModelCache
 from palm_framework.protocols import IMAGINED, LearnedModel, Outcome
 
-#: Models that cannot be weakly referenced are kept in a cache of at most this many.
-STRONG_CACHE_SIZE = 32
 #: Uniform draws fetched from the generator at a time (one draw per stochastic step).
 _DRAWS = 4096
 
@@ -159,8 +156,7 @@ class _Entry:
         "version",
     )
 
-    def __init__(self, ref: Callable[[], Any]) -> None:
-        self.ref = ref
+    def __init__(self) -> None:
         self.version: int | None = None
         self.gamma = 1.0
         #: state -> its row this version, or False for an absorbing state
@@ -183,18 +179,6 @@ class _Entry:
         self.pair_sampler: list[_Sampler] = []
 
 
-class _StrongRef:
-    """Stands in for a weak reference to a model that cannot be weakly referenced."""
-
-    __slots__ = ("obj",)
-
-    def __init__(self, obj: Any) -> None:
-        self.obj = obj
-
-    def __call__(self) -> Any:
-        return self.obj
-
-
 class UCT:
     """UCT on a learned SMDP; see the module docstring.  All randomness comes from ``rng``."""
 
@@ -205,8 +189,7 @@ class UCT:
         self.rng = rng
         self.last_report: SearchReport | None = None
         self.simulations = 0
-        self._cache: dict[int, _Entry] = {}
-        self._strong: OrderedDict[int, None] = OrderedDict()
+        self._models: ModelCache[_Entry] = ModelCache(_Entry)
         self._draws: list[float] = []
         self._next_draw = 0
 
@@ -222,7 +205,7 @@ class UCT:
         if len(actions) == 1:  # nothing to choose: no search
             self.last_report = SearchReport(0, 0, 0)
             return int(actions[0])
-        entry = self._entry(model)
+        entry = self._models.entry(model)
         if entry.version != model.version or not self.settings.reuse_tree:
             self._new_version(entry, model)
         todo = self.settings.rollouts
@@ -242,33 +225,6 @@ class UCT:
         return entry.pair_sampler[best].action
 
     # ------------------------------------------------------------------ internals
-
-    def _entry(self, model: LearnedModel) -> _Entry:
-        """This model's entry, made on first sight; dropped when the model dies."""
-        key = id(model)
-        entry = self._cache.get(key)
-        if entry is not None and entry.ref() is model:
-            if key in self._strong:
-                self._strong.move_to_end(key)
-            return entry
-        cache = self._cache
-
-        def forget(ref: weakref.ref[Any], key: int = key) -> None:
-            found = cache.get(key)
-            if found is not None and found.ref is ref:
-                del cache[key]
-
-        try:
-            ref: Callable[[], Any] = weakref.ref(model, forget)
-        except TypeError:
-            ref = _StrongRef(model)
-            self._strong[key] = None
-            self._strong.move_to_end(key)
-            while len(self._strong) > STRONG_CACHE_SIZE:
-                old, _ = self._strong.popitem(last=False)
-                cache.pop(old, None)
-        entry = cache[key] = _Entry(ref)
-        return entry
 
     @staticmethod
     def _new_version(entry: _Entry, model: LearnedModel) -> None:

@@ -9,8 +9,6 @@ same model had last time.
 
 from __future__ import annotations
 
-import weakref
-from collections import OrderedDict
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from itertools import chain
@@ -20,12 +18,11 @@ import numpy as np
 from pydantic import BaseModel, Field
 
 from palm_framework.hookspecs import hookimpl
+from palm_framework.planners.model_cache import ModelCache
 from palm_framework.protocols import IMAGINED, LearnedModel, Outcome
 
 #: Actions whose Q-value is within this of the best count as tied.
 TIE_TOLERANCE = 1e-9
-#: Models that cannot be weakly referenced are kept in a cache of at most this many.
-STRONG_CACHE_SIZE = 32
 
 
 class ValueIterationSettings(BaseModel, extra="forbid"):
@@ -66,10 +63,9 @@ class _Solution:
 class _Entry:
     """What is kept for one model: its plan for one version, warm values, outcome arrays."""
 
-    __slots__ = ("hit_report", "index", "policy", "ref", "roots", "rows", "values", "version")
+    __slots__ = ("hit_report", "index", "policy", "roots", "rows", "values", "version")
 
-    def __init__(self, ref: Callable[[], Any]) -> None:
-        self.ref = ref
+    def __init__(self) -> None:
         self.version: int | None = None
         self.roots: list[int] = []
         self.index: dict[int, int] = {}  # state id -> position in the plan
@@ -77,18 +73,6 @@ class _Entry:
         self.hit_report: PlanReport | None = None
         self.values: dict[int, float] = {}  # warm start: last value of each state id
         self.rows: dict[int, _Row] = {}  # state id -> its flattened actions and outcomes
-
-
-class _StrongRef:
-    """Stands in for a weak reference to a model that cannot be weakly referenced."""
-
-    __slots__ = ("obj",)
-
-    def __init__(self, obj: Any) -> None:
-        self.obj = obj
-
-    def __call__(self) -> Any:
-        return self.obj
 
 
 @dataclass(slots=True)
@@ -154,15 +138,14 @@ class ValueIteration:
         self.last_report: PlanReport | None = None
         self.plans_computed = 0
         self.plans_reused = 0
-        self._cache: dict[int, _Entry] = {}
-        self._strong: OrderedDict[int, None] = OrderedDict()
+        self._models: ModelCache[_Entry] = ModelCache(_Entry)
 
     # ------------------------------------------------------------------ public
 
     def plan(self, model: LearnedModel, state: int) -> int:
         """The greedy action at ``state``; reuses the cached plan if the model is unchanged."""
-        entry = self._cache.get(id(model))
-        if entry is not None and entry.version == model.version and entry.ref() is model:
+        entry = self._models.get(model)
+        if entry is not None and entry.version == model.version:
             pos = entry.index.get(state)
             if pos is not None:
                 action = entry.policy[pos]
@@ -171,7 +154,7 @@ class ValueIteration:
                     self.last_report = entry.hit_report
                     return action
         self._check_root(model, state)
-        entry = self._entry(model)
+        entry = self._models.entry(model)
         version = model.version
         roots = [*entry.roots, state] if entry.version == version else [state]
         sol = self._compute(model, entry, roots)
@@ -196,7 +179,7 @@ class ValueIteration:
         value of ``states[i]``; ``q`` has an entry for every reachable state with actions.
         """
         self._check_root(model, state)
-        sol = self._compute(model, self._entry(model), [state])
+        sol = self._compute(model, self._models.entry(model), [state])
         self.last_report = sol.report
         values = np.zeros(len(sol.states))
         values[sol.active] = sol.v
@@ -217,33 +200,6 @@ class ValueIteration:
             raise ValueError(f"state {state} is terminal: there is nothing to plan there")
         if not model.actions(state):
             raise ValueError(f"state {state} has no applicable actions: cannot plan there")
-
-    def _entry(self, model: LearnedModel) -> _Entry:
-        """This model's cache entry, made on first sight; dropped when the model dies."""
-        key = id(model)
-        entry = self._cache.get(key)
-        if entry is not None and entry.ref() is model:
-            if key in self._strong:
-                self._strong.move_to_end(key)
-            return entry
-        cache = self._cache
-
-        def forget(ref: weakref.ref[Any], key: int = key) -> None:
-            found = cache.get(key)
-            if found is not None and found.ref is ref:
-                del cache[key]
-
-        try:
-            ref: Callable[[], Any] = weakref.ref(model, forget)
-        except TypeError:
-            ref = _StrongRef(model)
-            self._strong[key] = None
-            self._strong.move_to_end(key)
-            while len(self._strong) > STRONG_CACHE_SIZE:
-                old, _ = self._strong.popitem(last=False)
-                cache.pop(old, None)
-        entry = cache[key] = _Entry(ref)
-        return entry
 
     def _compute(self, model: LearnedModel, entry: _Entry, roots: list[int]) -> _Solution:
         """Flatten the SMDP reachable from ``roots`` and sweep it to convergence."""
