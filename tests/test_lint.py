@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import shutil
 import subprocess
+import tomllib
 from pathlib import Path
 
 import pytest
@@ -25,3 +26,14 @@ def test_ci_runs_the_readme_test_command() -> None:
     command = "pip install '.[test]' ./plugins/palm-example && pytest"
     assert command in readme
     assert ci.rstrip().endswith(command)
+
+
+def test_every_subpackage_is_packaged() -> None:
+    """A folder of the package missing from pyproject's list would be left out of a wheel."""
+    config = tomllib.loads((ROOT / "pyproject.toml").read_text(encoding="utf-8"))
+    listed = set(config["tool"]["setuptools"]["packages"])
+    found = {
+        ".".join(init.parent.relative_to(ROOT).parts)
+        for init in (ROOT / "palm_framework").rglob("__init__.py")
+    }
+    assert found <= listed, sorted(found - listed)
