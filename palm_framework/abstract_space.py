@@ -22,7 +22,9 @@ class Ending(IntEnum):
 class AbstractSpace:
     """The states and actions of one subtask model, each interned to an id.
 
-    ``version`` changes whenever a state is added or a state's applicable actions change.
+    ``version`` changes whenever a state is added or a state's applicable actions change;
+    ``changed`` lists the state of every such change, in order, so a planner can tell which
+    states a new version touched.
     """
 
     __slots__ = (
@@ -30,6 +32,7 @@ class AbstractSpace:
         "_state_ids",
         "action_keys",
         "applicable",
+        "changed",
         "endings",
         "state_keys",
         "version",
@@ -42,6 +45,7 @@ class AbstractSpace:
         self.action_keys: list[Hashable] = []
         self.applicable: list[tuple[int, ...]] = []
         self.endings: list[Ending] = []
+        self.changed: list[int] = []
         self.version = 0
 
     @property
@@ -64,10 +68,12 @@ class AbstractSpace:
             self.state_keys.append(key)
             self.applicable.append(actions)
             self.endings.append(ending)
+            self.changed.append(found)
             self.version += 1
         elif self.applicable[found] != actions or self.endings[found] is not ending:
             self.applicable[found] = actions
             self.endings[found] = ending
+            self.changed.append(found)
             self.version += 1
         return found
 

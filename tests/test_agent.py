@@ -109,11 +109,13 @@ def test_wait_for_children_keeps_the_root_from_learning_on_unknown_children(regi
     for agent in (waiting, eager):
         agent.run_episode(np.random.default_rng(0))
     root_w, root_e = waiting.models[("root", ())], eager.models[("root", ())]
-    tries = [
-        sum(m.learner.tries(s, a) for s in range(m.space.num_states) for a in range(8))
-        for m in (root_w, root_e)
-    ]
-    assert tries[0] == 0  # every child of the root was still learning navigation
+    # The root's start (taxi on the road) is never seen again: every later root state has the
+    # taxi on a depot.  Its first child had to learn navigation on the way, so the waiting
+    # root must not have learned from that transition, and the eager root must have.
+    tries = [sum(m.learner.tries(0, a) for a in m.space.applicable[0]) for m in (root_w, root_e)]
+    assert root_w.space.state_keys[0] == root_e.space.state_keys[0]
+    assert root_w.space.state_keys[0][0] is None  # no depot under the taxi
+    assert tries[0] == 0
     assert tries[1] > 0
     # navigation, whose children are primitives (always known), did learn
     assert sum(m.learner.known_pairs() for k, m in waiting.models.items() if k[0] == "navigate")

@@ -14,7 +14,7 @@ from typing import Any
 import pytest
 
 from palm_framework.errors import Problem, ProblemsError
-from palm_framework.hierarchy.loader import check_hierarchy, load_hierarchy, read_json
+from palm_framework.hierarchy.loader import Loop, check_hierarchy, load_hierarchy, read_json
 from palm_framework.plugins import default_registry
 from palm_framework.protocols import PseudoRewards
 
@@ -75,7 +75,7 @@ def test_expert_hierarchy_is_checked_into_what_grounding_needs() -> None:
     assert get.share_model_across == frozenset({"p"})
     assert [c.task for c in get.children] == ["navigate", "pickup"]
     assert [c.is_primitive for c in get.children] == [False, True]
-    assert get.children[0].loops == (("d", "depot"),)
+    assert get.children[0].loops == (Loop("d", "depot"),)
     assert [name for name, _ in get.features or ()] == ["taxi_at", "p_at"]
     assert get.goal is not None and get.goal.text == "p.in_taxi"
     assert get.failure is None

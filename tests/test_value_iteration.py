@@ -219,9 +219,10 @@ def test_new_state_on_unchanged_version_extends_the_plan() -> None:
 
 def test_plans_are_kept_per_model() -> None:
     a, b = chain(5), chain(5, goal=-10.0)
+    b.table[0][1] = (Outcome(1.0, 1, -1.0, 1),)  # going on costs; staying is worth 0
     vi = make_vi()
     assert vi.plan(a, 0) == 1
-    assert vi.plan(b, 0) == 0  # going on costs; staying is worth 0
+    assert vi.plan(b, 0) == 0
     assert vi.plan(a, 0) == 1 and vi.plan(b, 0) == 0
     assert (vi.plans_computed, vi.plans_reused) == (2, 2)
 

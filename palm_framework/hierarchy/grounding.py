@@ -15,7 +15,7 @@ from typing import Any
 from palm_framework.abstract_space import Ending
 from palm_framework.errors import Problem, ProblemsError, json_path
 from palm_framework.hierarchy.expressions import Compiled, Expr, ExpressionError, Variable
-from palm_framework.hierarchy.loader import CheckedChild, CheckedSubtask, Hierarchy
+from palm_framework.hierarchy.loader import CheckedChild, CheckedSubtask, Hierarchy, Loop
 from palm_framework.protocols import Task
 from palm_framework.state import Action, State
 
@@ -171,17 +171,22 @@ def _tuple_of(parts: tuple[Compiled, ...]) -> Callable[[State], Hashable]:
 
 
 def _loop_environments(
-    task: Task, loops: tuple[tuple[str, str], ...], env: dict[str, Any]
+    task: Task, loops: tuple[Loop, ...], env: dict[str, Any]
 ) -> Iterator[dict[str, Any]]:
     if not loops:
         yield env
         return
     pools = []
-    for _, cls in loops:
-        static = task.static_objects.get(cls)
-        pools.append(tuple(static) if static is not None else task.layout.objects.get(cls, ()))
+    for loop in loops:
+        if loop.values is not None:
+            pools.append(loop.values)
+            continue
+        static = task.static_objects.get(loop.type)
+        pools.append(
+            tuple(static) if static is not None else task.layout.objects.get(loop.type, ())
+        )
     for combo in itertools.product(*pools):
-        yield {**env, **{var: name for (var, _), name in zip(loops, combo, strict=True)}}
+        yield {**env, **{loop.var: value for loop, value in zip(loops, combo, strict=True)}}
 
 
 class Grounder:

@@ -12,7 +12,7 @@ import sys
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, NamedTuple
 
 from pydantic import BaseModel, ValidationError
 
@@ -48,6 +48,14 @@ from palm_framework.plugins import validate_settings
 from palm_framework.protocols import Domain, PseudoRewards
 
 
+class Loop(NamedTuple):
+    """A loop variable of a child: over the objects of a class, or over listed values."""
+
+    var: str
+    type: str  # the object class, or the value type of ``values``
+    values: tuple[Any, ...] | None = None  # None: every object of the class in the task
+
+
 @dataclass(frozen=True)
 class CheckedChild:
     """A child spec with its expressions parsed; ``args`` follows the child's parameters."""
@@ -55,7 +63,7 @@ class CheckedChild:
     task: str
     is_primitive: bool
     args: tuple[tuple[str, Expr], ...]
-    loops: tuple[tuple[str, str], ...]
+    loops: tuple[Loop, ...]
     when: Expr | None
 
 
@@ -460,19 +468,14 @@ class _Checker:
         self, domain: Domain, child: ChildSpec, scope: Scope, path: list[object]
     ) -> CheckedChild | None:
         before = len(self.problems)
-        loops = []
+        loops: list[Loop] = []
         unchecked: dict[str, str] = {}
-        for var, cls in child.for_.items():
+        for var, over in child.for_.items():
             if not self.check_name([*path, "for", var], var, "a loop variable"):
                 unchecked[var] = UNCHECKED
                 continue
-            if cls not in domain.classes:
-                self.problem(
-                    [*path, "for", var],
-                    f"unknown object class {cls!r}{suggest(cls, domain.classes)}; "
-                    f"known: {', '.join(domain.classes)}",
-                    cls,
-                )
+            loop = self.loop([*path, "for", var], domain, var, over)
+            if loop is None:
                 unchecked[var] = UNCHECKED
             elif var in scope.variables:
                 self.problem(
@@ -481,8 +484,8 @@ class _Checker:
                     var,
                 )
             else:
-                loops.append((var, cls))
-        inner = scope.with_variables({**dict(loops), **unchecked})
+                loops.append(loop)
+        inner = scope.with_variables({**{lp.var: lp.type for lp in loops}, **unchecked})
         when = self.expr(child.when, inner, [*path, "when"], "bool")
         target_params = self.child_params(domain, child.task)
         if target_params is None and child.task in self.broken:
@@ -535,6 +538,32 @@ class _Checker:
         return CheckedChild(
             child.task, child.task not in self.spec.subtasks, tuple(args), tuple(loops), when
         )
+
+    def loop(self, path: list[object], domain: Domain, var: str, over: Any) -> Loop | None:
+        """Check one ``for`` entry: an object class, or a non-empty list of distinct values
+        of one type."""
+        if isinstance(over, str):
+            if over in domain.classes:
+                return Loop(var, over)
+            self.problem(
+                path,
+                f"unknown object class {over!r}{suggest(over, domain.classes)}; "
+                f"known: {', '.join(domain.classes)}",
+                over,
+            )
+            return None
+        shown = json.dumps(over)
+        if not over:
+            self.problem(path, "a loop over values needs at least one value", shown)
+            return None
+        kinds = {type(v) for v in over}
+        if len(kinds) > 1:
+            self.problem(path, "the values of a loop must all have one type", shown)
+            return None
+        if len(set(over)) < len(over):
+            self.problem(path, "the values of a loop must be distinct", shown)
+            return None
+        return Loop(var, {bool: "bool", int: "int", str: "str"}[kinds.pop()], tuple(over))
 
     def child_params(self, domain: Domain, task: str) -> dict[str, str] | None:
         if task in self.spec.subtasks:

@@ -9,7 +9,7 @@ from __future__ import annotations
 
 from typing import Any, Literal
 
-from pydantic import BaseModel, ConfigDict, Field
+from pydantic import BaseModel, ConfigDict, Field, StrictBool, StrictInt, StrictStr
 
 Expression = str
 """Text in the hierarchy expression language (see docs/hierarchy-language.md)."""
@@ -52,10 +52,11 @@ class ChildSpec(_Strict):
     args: dict[str, Expression | int | bool] = Field(
         default_factory=dict, description="Parameter of the child -> expression for its value."
     )
-    for_: dict[str, str] = Field(
+    for_: dict[str, str | list[StrictBool | StrictInt | StrictStr]] = Field(
         default_factory=dict,
         alias="for",
-        description="Loop variables: name -> object class; one child per combination.",
+        description="Loop variables: name -> an object class, or a list of values (strings, "
+        "integers or booleans, all of one type); one child per combination.",
     )
     when: Expression | None = Field(
         None, description="Condition on the state under which this child is applicable."

@@ -57,7 +57,7 @@ def _describe_node(node: GroundedSubtask) -> list[str]:
 
 
 def _describe_option(option: ChildOption) -> str:
-    loops = ", ".join(f"{v}={option.env[v]}" for v, _ in option.spec.loops)
+    loops = ", ".join(f"{v}={option.env[v]}" for v, *_ in option.spec.loops)
     if option.fixed is not None:
         text = option.fixed.label
     else:

@@ -50,6 +50,10 @@ class RMaxSettings(BaseModel, extra="forbid"):
     )
 
 
+#: In a model's change log: every state may have changed (counts were replaced).
+EVERYTHING = -2
+
+
 class RMaxModel:
     """The :class:`~palm_framework.protocols.LearnedModel` an :class:`RMax` learner keeps.
 
@@ -59,10 +63,12 @@ class RMaxModel:
 
     __slots__ = (
         "__weakref__",
+        "_changed",
         "_changes",
         "_known",
         "_max_seen",
         "_min_seen",
+        "_rows",
         "_unknown",
         "gamma",
         "rewards",
@@ -79,7 +85,11 @@ class RMaxModel:
         self.vmax = vmax
         self._unknown: tuple[Outcome, ...] = (Outcome(1.0, IMAGINED, vmax, 1),)
         self._known: dict[Pair, tuple[Outcome, ...]] = {}
+        #: state -> (its applicable actions, their outcomes), rebuilt when either changes
+        self._rows: dict[int, tuple[tuple[int, ...], tuple[tuple[Outcome, ...], ...]]] = {}
         self._changes = 0
+        #: the state of every change of a pair, in order; EVERYTHING when all may have moved
+        self._changed: list[int] = []
         self._min_seen = math.inf
         self._max_seen = -math.inf
 
@@ -96,6 +106,34 @@ class RMaxModel:
     def outcomes(self, state: int, action: int) -> Sequence[Outcome]:
         """The frozen outcome tuple of a known pair, else the shared imagined one."""
         return self._known.get((state, action), self._unknown)
+
+    def change_mark(self) -> tuple[int, int]:
+        """A mark of the model as it is now, for :meth:`changed_since`."""
+        return len(self.space.changed), len(self._changed)
+
+    def changed_since(self, mark: tuple[int, int]) -> list[int] | None:
+        """The states whose actions, ending or outcomes changed after ``mark`` (new states
+        included), or None when the whole model may have changed."""
+        spaced, learned = mark
+        mine = self._changed[learned:]
+        if EVERYTHING in mine:
+            return None
+        return [*self.space.changed[spaced:], *mine]
+
+    def outcome_rows(self, state: int) -> tuple[tuple[Outcome, ...], ...]:
+        """The outcomes of every applicable action of ``state``, in ``actions`` order.
+
+        The same tuple object is returned until the state's actions or outcomes change, so a
+        planner can tell an unchanged state by identity (see ``ValueIteration``).
+        """
+        acts = self.space.applicable[state]
+        cached = self._rows.get(state)
+        if cached is not None and cached[0] is acts:
+            return cached[1]
+        known, unknown = self._known, self._unknown
+        row = tuple([known.get((state, a), unknown) for a in acts])
+        self._rows[state] = (acts, row)
+        return row
 
     def reward_bounds(self) -> tuple[float, float]:
         """Bounds over the pseudo-rewards, ``vmax`` and every reward the model carries."""
@@ -116,6 +154,8 @@ class RMaxModel:
             self._min_seen = min(self._min_seen, o.reward)
             self._max_seen = max(self._max_seen, o.reward)
         self._known[pair] = outs
+        self._rows.pop(pair[0], None)
+        self._changed.append(pair[0])
         self._changes += 1
 
 
@@ -214,10 +254,12 @@ class RMax:
         model = self._model
         self._tries, self._tally = tries, tallies
         model._known.clear()
+        model._rows.clear()
         model._min_seen, model._max_seen = math.inf, -math.inf
         for pair, tally in sorted(tallies.items()):
             if tries[pair] >= self.m:
                 model._set_known(pair, tally)
+        model._changed.append(EVERYTHING)
         model._changes += 1
 
 

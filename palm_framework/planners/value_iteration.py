@@ -61,15 +61,36 @@ class _Solution:
 
 
 class _Entry:
-    """What is kept for one model: its plan for one version, warm values, outcome arrays."""
+    """What is kept for one model: its plan for one version, warm values, outcome arrays.
 
-    __slots__ = ("hit_report", "index", "policy", "roots", "rows", "values", "version")
+    The plan keeps the Q-values of the reachable pairs; the greedy action of a state is
+    drawn the first time that state is planned at, then kept for the version (most states
+    of a plan are never asked, so drawing every state's action up front would be waste).
+    """
+
+    __slots__ = (
+        "actions",
+        "bounds",
+        "hit_report",
+        "index",
+        "mark",
+        "policy",
+        "qs",
+        "roots",
+        "rows",
+        "values",
+        "version",
+    )
 
     def __init__(self) -> None:
         self.version: int | None = None
         self.roots: list[int] = []
         self.index: dict[int, int] = {}  # state id -> position in the plan
-        self.policy: list[int] = []  # greedy action per position, -1 where none
+        self.mark: Any = None  # the model's change mark when the plan was made, if it has one
+        self.policy: dict[int, int] = {}  # position -> greedy action drawn for it
+        self.qs: list[float] = []  # Q of every pair of the plan
+        self.actions: list[int] = []  # action id of every pair
+        self.bounds: list[tuple[int, int]] = []  # per position: its pairs, (0, 0) if none
         self.hit_report: PlanReport | None = None
         self.values: dict[int, float] = {}  # warm start: last value of each state id
         self.rows: dict[int, _Row] = {}  # state id -> its flattened actions and outcomes
@@ -145,30 +166,70 @@ class ValueIteration:
     def plan(self, model: LearnedModel, state: int) -> int:
         """The greedy action at ``state``; reuses the cached plan if the model is unchanged."""
         entry = self._models.get(model)
-        if entry is not None and entry.version == model.version:
+        if entry is not None:
             pos = entry.index.get(state)
-            if pos is not None:
-                action = entry.policy[pos]
-                if action >= 0:
-                    self.plans_reused += 1
-                    self.last_report = entry.hit_report
-                    return action
+            if pos is not None and entry.bounds[pos][1] and self._still_valid(model, entry):
+                self.plans_reused += 1
+                self.last_report = entry.hit_report
+                return self._choice(entry, pos)
         self._check_root(model, state)
         entry = self._models.entry(model)
         version = model.version
         roots = [*entry.roots, state] if entry.version == version else [state]
         sol = self._compute(model, entry, roots)
-        policy = np.full(len(sol.states), -1, dtype=np.int64)
-        policy[sol.active] = self._greedy(sol)
+        bounds = [(0, 0)] * len(sol.states)
+        cuts = [*sol.seg_starts.tolist(), len(sol.pair_action)]
+        for j, pos in enumerate(sol.active.tolist()):
+            bounds[pos] = (cuts[j], cuts[j + 1])
         entry.version = version
+        entry.mark = model.change_mark() if hasattr(model, "changed_since") else None
         entry.roots = roots
         entry.index = {s: i for i, s in enumerate(sol.states)}
-        entry.policy = policy.tolist()
+        entry.policy = {}
+        entry.qs = sol.q.tolist()
+        entry.actions = sol.pair_action.tolist()
+        entry.bounds = bounds
         r = sol.report
         entry.hit_report = PlanReport(r.states, 0, r.max_delta, r.converged, cached=True)
         self.plans_computed += 1
         self.last_report = r
-        return entry.policy[entry.index[state]]
+        return self._choice(entry, entry.index[state])
+
+    @staticmethod
+    def _still_valid(model: LearnedModel, entry: _Entry) -> bool:
+        """Whether the cached plan is the one the model's current version would give.
+
+        A plan covers a set of states closed under the model's successors, so it is still
+        exact when no state of that set changed since it was made: a model that keeps a
+        change log (``change_mark``/``changed_since``, as R-MAX does) lets most changes
+        elsewhere in the model skip the replan.
+        """
+        version = model.version
+        if entry.version == version:
+            return True
+        if entry.mark is None:
+            return False
+        changed = model.changed_since(entry.mark)  # type: ignore[attr-defined]
+        index = entry.index
+        if changed is None or any(c in index for c in changed):
+            return False
+        entry.version = version
+        entry.mark = model.change_mark()  # type: ignore[attr-defined]
+        return True
+
+    def _choice(self, entry: _Entry, pos: int) -> int:
+        """The greedy action at plan position ``pos``: drawn uniformly among the actions
+        within TIE_TOLERANCE of the best the first time it is asked, then kept."""
+        found = entry.policy.get(pos)
+        if found is not None:
+            return found
+        lo, hi = entry.bounds[pos]
+        qs = entry.qs
+        best = max(qs[lo:hi])
+        tied = [i for i in range(lo, hi) if qs[i] >= best - TIE_TOLERANCE]
+        pick = tied[0] if len(tied) == 1 else tied[int(self.rng.random() * len(tied))]
+        action = entry.policy[pos] = entry.actions[pick]
+        return action
 
     def solve(
         self, model: LearnedModel, state: int
@@ -218,14 +279,22 @@ class ValueIteration:
         actions_of = model.actions
         outcomes_of = model.outcomes
         is_terminal = model.is_terminal
+        # A model may hand out each state's outcomes as one tuple that stays the same object
+        # while the state is unchanged (R-MAX does): then one identity test reuses the row.
+        outcome_rows = getattr(model, "outcome_rows", None)
         pos = 0
         while pos < len(states):
             s = states[pos]
             acts = () if is_terminal(s) else actions_of(s)
             if acts:
-                outs = tuple([outcomes_of(s, a) for a in acts])
                 row = rows.get(s)
-                if row is None or row.actions != acts or row.outcomes != outs:
+                if outcome_rows is not None:
+                    outs = outcome_rows(s)
+                    stale = row is None or row.outcomes is not outs or row.actions != acts
+                else:
+                    outs = tuple([outcomes_of(s, a) for a in acts])
+                    stale = row is None or row.actions != acts or row.outcomes != outs
+                if stale:
                     row = rows[s] = _row(acts, outs)
                 active.append(pos)
                 seg_starts.append(len(pair_action))
