@@ -53,7 +53,6 @@ def _parser() -> argparse.ArgumentParser:
     run.add_argument(
         "experiment",
         nargs="?",
-        default=DEFAULT_EXPERIMENT,
         help=f"experiment file or preset name (default {DEFAULT_EXPERIMENT})",
     )
     run.add_argument("--trials", type=int, help="override the number of trials")
@@ -61,7 +60,21 @@ def _parser() -> argparse.ArgumentParser:
     run.add_argument("--seed", type=int, help="override the seed")
     run.add_argument("--agents", help="comma-separated agent labels to run (default all)")
     run.add_argument("--out", type=Path, help="results folder (default runs/NAME-TIME)")
-    run.add_argument("--quiet", action="store_true", help="no progress lines")
+    run.add_argument("--quiet", action="store_true", help="no progress bars or lines")
+    run.add_argument(
+        "--jobs",
+        type=int,
+        metavar="N",
+        help="worker processes, each running one trial at a time (default: every core; "
+        "1: in this process)",
+    )
+    run.add_argument(
+        "--resume",
+        type=Path,
+        metavar="DIR",
+        help="finish the run in DIR: keep its complete trials, run the others",
+    )
+    run.add_argument("--no-plot", action="store_true", help="do not draw plot.png at the end")
     run.add_argument(
         "--save-models",
         type=Path,
@@ -114,6 +127,20 @@ def _parser() -> argparse.ArgumentParser:
     optimum.add_argument("experiment", nargs="?", default=DEFAULT_EXPERIMENT)
     optimum.add_argument("--trial", type=int, default=0, help="whose task (default 0)")
     optimum.set_defaults(handler=_cmd_optimum)
+
+    plot = sub.add_parser("plot", help="draw a run's learning curves; write its summary table")
+    plot.add_argument("folder", type=Path, metavar="DIR", help="a folder palm run wrote")
+    plot.add_argument(
+        "--metric",
+        choices=["reward", "steps"],
+        help="what is summed over episodes (default: reward for Taxi, steps otherwise)",
+    )
+    plot.add_argument("--out", type=Path, metavar="FILE", help="the image (default DIR/plot.png)")
+    plot.set_defaults(handler=_cmd_plot)
+
+    summary = sub.add_parser("summary", help="write and print a run's summary table")
+    summary.add_argument("folder", type=Path, metavar="DIR", help="a folder palm run wrote")
+    summary.set_defaults(handler=_cmd_summary)
     return parser
 
 
@@ -148,17 +175,93 @@ def _registry(args: argparse.Namespace) -> Any:
 
 
 def _cmd_run(args: argparse.Namespace) -> int:
-    from palm_framework.experiments.config import LoadModels, attach_models, load_experiment
+    from palm_framework.experiments.config import agent_trials
+    from palm_framework.experiments.parallel import default_jobs
+    from palm_framework.experiments.progress import make_progress
+    from palm_framework.experiments.resume import finished_trials
     from palm_framework.experiments.runner import (
+        COLUMNS,
         format_summary,
         read_rows,
         run_experiment,
         summarize,
+        units_of,
     )
 
+    if args.jobs is not None and args.jobs < 1:
+        raise ProblemsError(
+            [Problem("command line", "--jobs", "must be at least 1", str(args.jobs))]
+        )
     registry = _registry(args)
+    if args.resume is not None:
+        experiment = _resumed_experiment(args, registry)
+        out = args.resume
+        finished = finished_trials(out / "episodes.csv", experiment, COLUMNS)
+    else:
+        experiment = _experiment_to_run(args, registry)
+        spec = experiment.spec
+        out = args.out or Path("runs") / f"{spec.name}-{time.strftime('%Y%m%d-%H%M%S')}"
+        finished = None
+    spec = experiment.spec
+    total = len(units_of(experiment))
+    todo = total - (len(finished.units) if finished else 0)
+    jobs = args.jobs or default_jobs()
+    fewer = [
+        f"{a.spec.label} {agent_trials(experiment, a)}"
+        for a in experiment.agents
+        if agent_trials(experiment, a) < spec.trials
+    ]
+    only = f" (fewer for {', '.join(fewer)})" if fewer else ""
+    print(
+        f"{spec.name}: {len(experiment.agents)} agent(s) x {spec.trials} trial(s){only} x "
+        f"{spec.episodes} episodes, seed {spec.seed}, {max(1, min(jobs, todo))} job(s) -> {out}"
+    )
+    if finished is not None:
+        dropped = (
+            f", {finished.dropped_rows} row(s) of unfinished trials dropped"
+            if finished.dropped_rows
+            else ""
+        )
+        print(f"resuming: {total - todo} of {total} trial(s) complete{dropped}; {todo} to run")
+    try:
+        path = run_experiment(
+            experiment,
+            registry,
+            out,
+            make_progress(args.quiet),
+            args.save_models,
+            jobs=jobs,
+            resume=finished,
+        )
+    except KeyboardInterrupt:
+        print(f"interrupted; {_kept(out)}", file=sys.stderr)
+        return 130
+    except RunError as err:
+        print(f"error: {err}; {_kept(out)}", file=sys.stderr)
+        return 1
+    last = min(spec.summary_episodes, spec.episodes)
+    print(format_summary(summarize(read_rows(path), last), last))
+    print(f"episodes: {path}")
+    for line in _write_results(out, plot=not args.no_plot):
+        print(line)
+    if args.save_models is not None:
+        print(f"models: {args.save_models}")
+    return 0
+
+
+def _kept(out: Path) -> str:
+    return (
+        f"the rows of finished trials are kept in {out / 'episodes.csv'}; "
+        f"palm run --resume {out} runs the others"
+    )
+
+
+def _experiment_to_run(args: argparse.Namespace, registry: Any) -> Any:
+    """The experiment named on the command line, with the command line's changes."""
+    from palm_framework.experiments.config import LoadModels, attach_models, load_experiment
+
     agents = args.agents.split(",") if args.agents else None
-    experiment = load_experiment(args.experiment, registry, agents)
+    experiment = load_experiment(args.experiment or DEFAULT_EXPERIMENT, registry, agents)
     if args.load_subtasks and args.load_models is None:
         raise ProblemsError(
             [
@@ -171,7 +274,6 @@ def _cmd_run(args: argparse.Namespace) -> int:
         names = [n for n in (args.load_subtasks or "").split(",") if n] or None
         load = LoadModels(folder=str(args.load_models), subtasks=names)
         attach_models(experiment, load, "command line", "--load-models")
-    spec = experiment.spec
     changes = {
         k: v
         for k, v in (("trials", args.trials), ("episodes", args.episodes), ("seed", args.seed))
@@ -189,35 +291,59 @@ def _cmd_run(args: argparse.Namespace) -> int:
                     )
                 ]
             )
-    spec = spec.model_copy(update=changes)
-    experiment.spec = spec
-    out = args.out or Path("runs") / f"{spec.name}-{time.strftime('%Y%m%d-%H%M%S')}"
-    print(
-        f"{spec.name}: {len(experiment.agents)} agent(s) x {spec.trials} trial(s) x "
-        f"{spec.episodes} episodes, seed {spec.seed} -> {out}"
-    )
-    progress = None if args.quiet else _progress_printer(spec.episodes)
-    path = run_experiment(experiment, registry, out, progress, args.save_models)
-    last = min(spec.summary_episodes, spec.episodes)
-    print(format_summary(summarize(read_rows(path), last), last))
-    print(f"episodes: {path}")
-    if args.save_models is not None:
-        print(f"models: {args.save_models}")
-    return 0
+    experiment.spec = experiment.spec.model_copy(update=changes)
+    return experiment
 
 
-def _progress_printer(episodes: int):
-    started = time.perf_counter()
+def _resumed_experiment(args: argparse.Namespace, registry: Any) -> Any:
+    """The experiment of the run folder ``--resume`` names; what the command line says
+    besides must agree with it."""
+    from palm_framework.experiments.config import load_experiment
+    from palm_framework.experiments.run_folder import experiment_json
 
-    def progress(agent: str, trial: int, episode: int, result: Any) -> None:
-        if episode == episodes:
-            print(
-                f"  {agent} trial {trial}: last episode {result.steps} steps, "
-                f"{time.perf_counter() - started:.1f} s so far",
-                file=sys.stderr,
-            )
+    folder = args.resume
+    experiment_json(folder, "--resume")
+    experiment = load_experiment(str(folder / "experiment.json"), registry)
+    spec = experiment.spec
+    labels = [a.spec.label for a in experiment.agents]
+    given: list[tuple[str, str, bool]] = [
+        ("EXPERIMENT", str(args.experiment), args.experiment is None),
+        ("--trials", str(args.trials), args.trials in (None, spec.trials)),
+        ("--episodes", str(args.episodes), args.episodes in (None, spec.episodes)),
+        ("--seed", str(args.seed), args.seed in (None, spec.seed)),
+        ("--agents", str(args.agents), args.agents is None or
+         sorted(args.agents.split(",")) == sorted(labels)),
+        ("--out", str(args.out), args.out is None or args.out.resolve() == folder.resolve()),
+        ("--load-models", str(args.load_models), args.load_models is None),
+        ("--load-subtasks", str(args.load_subtasks), args.load_subtasks is None),
+    ]  # fmt: skip
+    conflicts = [
+        Problem(
+            "command line",
+            flag,
+            f"conflicts with --resume {folder}: its experiment.json says what runs",
+            text,
+        )
+        for flag, text, agrees in given
+        if not agrees
+    ]
+    if conflicts:
+        raise ProblemsError(conflicts)
+    return experiment
 
-    return progress
+
+def _write_results(folder: Path, plot: bool) -> list[str]:
+    """Write the run's summary table (and plot); the lines saying where they went."""
+    from palm_framework.experiments.plot import plot_run
+    from palm_framework.experiments.run_folder import read_run
+    from palm_framework.experiments.summary import run_summary, write_summary
+
+    run = read_run(folder)
+    csv_path, md_path = write_summary(run, run_summary(run))
+    lines = [f"summary: {md_path} (and {csv_path.name})"]
+    if plot:
+        lines.append(f"plot: {plot_run(run)}")
+    return lines
 
 
 def _cmd_validate(args: argparse.Namespace) -> int:
@@ -348,6 +474,30 @@ def _cmd_play(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_plot(args: argparse.Namespace) -> int:
+    from palm_framework.experiments.plot import plot_run
+    from palm_framework.experiments.run_folder import read_run
+    from palm_framework.experiments.summary import run_summary, write_summary
+
+    run = read_run(args.folder)
+    print(f"plot: {plot_run(run, args.metric, args.out)}")
+    csv_path, md_path = write_summary(run, run_summary(run))
+    print(f"summary: {md_path} (and {csv_path.name})")
+    return 0
+
+
+def _cmd_summary(args: argparse.Namespace) -> int:
+    from palm_framework.experiments.run_folder import read_run
+    from palm_framework.experiments.summary import format_markdown, run_summary, write_summary
+
+    run = read_run(args.folder)
+    table = run_summary(run)
+    csv_path, md_path = write_summary(run, table)
+    print(format_markdown(run.name, table), end="")
+    print(f"\nsummary: {md_path} (and {csv_path.name})")
+    return 0
+
+
 def _cmd_optimum(args: argparse.Namespace) -> int:
     from palm_framework.analysis.optimal import optimum_report
     from palm_framework.experiments.config import load_experiment
@@ -356,7 +506,7 @@ def _cmd_optimum(args: argparse.Namespace) -> int:
     registry = _registry(args)
     experiment = load_experiment(args.experiment, registry)
     task = trial_task(experiment, args.trial)
-    hierarchies = {a.spec.label: a.hierarchy for a in experiment.agents}
+    hierarchies = {a.spec.label: a.hierarchy for a in experiment.agents if a.hierarchy is not None}
     print(optimum_report(hierarchies, task))
     return 0
 

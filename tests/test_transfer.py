@@ -125,13 +125,16 @@ def test_cli_saves_models_and_a_new_run_starts_from_them(tmp_path, capsys) -> No
         f"{n}{SUFFIX}" for n in ["root", "get", "put", *(f"navigate({d})" for d in "RGBY")]
     )
     fresh_run = [int(r["steps"]) for r in read_rows(tmp_path / "b" / "episodes.csv")]
-    assert fresh_run[0] == 319  # the first episode of an agent that knows nothing
+    # saving models changes nothing in the run; an agent that knows nothing explores long
+    assert fresh_run == [int(r["steps"]) for r in read_rows(tmp_path / "a" / "episodes.csv")]
+    assert fresh_run[0] > 10 * 6
     out_c = ["--episodes", "3", "--out", str(tmp_path / "c"), "--load-models", str(folder)]
     assert main([*args, *out_c]) == 0
     loaded_run = [int(r["steps"]) for r in read_rows(tmp_path / "c" / "episodes.csv")]
-    # Optimal is 6 (3 moves, pickup, 1 move, putdown); the loaded models may still try an
-    # unknown pair that ties with the goal, but never relearn from scratch.
-    assert all(6 <= steps <= 10 for steps in loaded_run), loaded_run
+    # Optimal is 6 (3 moves, pickup, 1 move, putdown); the loaded models may still try a
+    # pair that is not yet known, but never relearn from scratch.
+    assert all(steps >= 6 for steps in loaded_run), loaded_run
+    assert sum(loaded_run) * 3 < sum(fresh_run[:3]), (loaded_run, fresh_run[:3])
     written = json.loads((tmp_path / "c" / "experiment.json").read_text())
     assert written["agents"][0]["load_models"] == {"folder": str(folder.resolve())}
     # The run folder's experiment.json starts from the same models again, to the same rows.

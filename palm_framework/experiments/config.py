@@ -14,6 +14,7 @@ from typing import Any
 
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
 
+from palm_framework.baselines import KINDS, SETTINGS, USES_HIERARCHY, resolved_settings
 from palm_framework.errors import Problem, ProblemsError, json_path, problems_from_validation
 from palm_framework.hierarchy.loader import (
     Hierarchy,
@@ -84,12 +85,31 @@ class AgentSpec(_Strict):
     """One agent of an experiment: a label for the results and a hierarchy to run."""
 
     label: str = Field(description="Name of the agent in episodes.csv and the summary.")
-    kind: str = Field("palm", description="The kind of agent; 'palm' runs PALM Phase 3.")
-    hierarchy: str = Field(description="A hierarchy file, or a hierarchy registered by name.")
+    kind: str = Field(
+        "palm",
+        description="The kind of agent: 'palm' runs PALM Phase 3; the baselines are "
+        "'qlearning' (flat, no hierarchy) and 'rmaxq' (R-MAXQ on the hierarchy).",
+    )
+    hierarchy: str | None = Field(
+        None,
+        description="A hierarchy file, or a hierarchy registered by name (required for the "
+        "kinds palm and rmaxq; a qlearning agent reads none).",
+    )
+    params: dict[str, Any] = Field(
+        default_factory=dict,
+        description="Settings of a baseline agent (kind qlearning or rmaxq), checked when "
+        "the file is loaded; see docs/baselines.md.",
+    )
     wait_for_children: bool = Field(
         True, description="Ignore a parent's transition while its child is still learning."
     )
     step_cap: int | None = Field(None, ge=1, description="Per-episode step cap (task default).")
+    trials: int | None = Field(
+        None,
+        ge=1,
+        description="Run only this agent's first N trials (a slow baseline); default, and at "
+        "most: the experiment's trials.",
+    )
     overrides: Overrides = Field(default_factory=Overrides)
     given_models: list[str] = Field(
         default_factory=list,
@@ -143,10 +163,12 @@ class ResolvedAgent:
     """An agent ready to run: its spec, its checked hierarchy, and the models it starts with."""
 
     spec: AgentSpec
-    hierarchy: Hierarchy
-    hierarchy_file: Path  # where the hierarchy was read from
+    hierarchy: Hierarchy | None  # None only for a kind that reads none (qlearning)
+    hierarchy_file: Path | None  # where the hierarchy was read from
     loaded: list[ModelRecord] = field(default_factory=list)
     pretrain: ResolvedPretrain | None = None
+    #: a baseline's checked settings (from its params); None for a palm agent
+    settings: BaseModel | None = None
 
 
 @dataclass
@@ -158,6 +180,13 @@ class Experiment:
     domain: Any
     options: BaseModel
     agents: list[ResolvedAgent]
+
+
+def agent_trials(experiment: Experiment, agent: ResolvedAgent) -> int:
+    """How many trials ``agent`` runs: its own ``trials`` if set, never more than the
+    experiment's (so ``--trials`` caps every agent)."""
+    own = agent.spec.trials
+    return experiment.spec.trials if own is None else min(own, experiment.spec.trials)
 
 
 def preset_names() -> list[str]:
@@ -237,7 +266,11 @@ def check_experiment(
             found = ResolvedAgent(
                 agent, *_agent_hierarchy(agent, index, file, registry, spec.domain)
             )
-            _resolve_transfers(found, index, file, registry, spec)
+            if agent.kind == "palm":
+                _check_palm_only(agent, index, file)
+                _resolve_transfers(found, index, file, registry, spec)
+            else:
+                found.settings = _baseline_settings(found, index, file)
             resolved.append(found)
         except ProblemsError as err:
             problems.extend(err.problems)
@@ -248,17 +281,44 @@ def check_experiment(
 
 def _agent_hierarchy(
     agent: AgentSpec, index: int, file: str, registry: Any, domain: str
-) -> tuple[Hierarchy, Path]:
-    """The agent's checked hierarchy (its overrides applied) and the file it came from."""
+) -> tuple[Hierarchy | None, Path | None]:
+    """The agent's checked hierarchy (its overrides applied) and the file it came from;
+    ``(None, None)`` for a kind that reads no hierarchy."""
     where = ["agents", index]
-    if agent.kind != "palm":
+    if agent.kind not in KINDS:
         raise ProblemsError(
             [
                 Problem(
                     file,
                     json_path([*where, "kind"]),
-                    f"unknown agent kind {agent.kind!r}; known: palm",
+                    f"unknown agent kind {agent.kind!r}; known: {', '.join(KINDS)}",
                     agent.kind,
+                )
+            ]
+        )
+    if not USES_HIERARCHY[agent.kind]:
+        if agent.hierarchy is None:
+            return None, None
+        raise ProblemsError(
+            [
+                Problem(
+                    file,
+                    json_path([*where, "hierarchy"]),
+                    f"an agent of kind {agent.kind} is flat and reads no hierarchy; "
+                    "remove 'hierarchy'",
+                    agent.hierarchy,
+                )
+            ]
+        )
+    if agent.hierarchy is None:
+        raise ProblemsError(
+            [
+                Problem(
+                    file,
+                    json_path(where),
+                    f"missing required field 'hierarchy': an agent of kind {agent.kind} runs "
+                    "a hierarchy (a file or a registered name)",
+                    agent.label,
                 )
             ]
         )
@@ -296,6 +356,74 @@ def _agent_hierarchy(
     if _has_overrides(agent):
         label += f" (with the overrides of agent {agent.label!r} in {file})"
     return check_hierarchy(data, label, registry), path.resolve()
+
+
+#: Agent fields that only PALM agents use, with their unused values.  Values, not whether a
+#: field was written: a run folder's experiment.json writes every field out.
+_PALM_ONLY: dict[str, tuple[Any, ...]] = {
+    "wait_for_children": (True,),
+    "given_models": ([],),
+    "load_models": (None,),
+    "pretrain": (None,),
+}
+
+
+def _check_palm_only(agent: AgentSpec, index: int, file: str) -> None:
+    """A palm agent's settings are in its hierarchy: ``params`` is for baselines."""
+    if agent.params:
+        raise ProblemsError(
+            [
+                Problem(
+                    file,
+                    json_path(["agents", index, "params"]),
+                    "'params' holds the settings of a baseline agent (kind qlearning or "
+                    "rmaxq); a palm agent's settings are in its hierarchy and 'overrides'",
+                    ", ".join(sorted(agent.params)),
+                )
+            ]
+        )
+
+
+def _baseline_settings(agent: ResolvedAgent, index: int, file: str) -> BaseModel:
+    """A baseline agent's settings from its ``params``; the PALM-only fields refused."""
+    spec = agent.spec
+    where: list[object] = ["agents", index]
+    problems = [
+        Problem(
+            file,
+            json_path([*where, name]),
+            f"'{name}' applies to palm agents only, not to kind {spec.kind}",
+            name,
+        )
+        for name, unused in _PALM_ONLY.items()
+        if getattr(spec, name) not in unused
+    ]
+    if not USES_HIERARCHY[spec.kind] and spec.overrides != Overrides():
+        problems.append(
+            Problem(
+                file,
+                json_path([*where, "overrides"]),
+                f"an agent of kind {spec.kind} reads no hierarchy, so it has nothing to override",
+                "overrides",
+            )
+        )
+    model = SETTINGS[spec.kind]
+    settings: BaseModel | None = None
+    try:
+        settings = model.model_validate(spec.params)
+    except ValidationError as err:
+        problems.extend(
+            problems_from_validation(err, file, [*where, "params"], data=spec.params, model=model)
+        )
+    if settings is not None and spec.kind == "rmaxq" and agent.hierarchy is not None:
+        try:
+            settings = resolved_settings(settings, agent.hierarchy)  # type: ignore[arg-type]
+        except ValueError as err:
+            name, _, message = str(err).partition(": ")
+            problems.append(Problem(file, json_path([*where, "params", name]), message))
+    if problems:
+        raise ProblemsError(problems)
+    return settings  # type: ignore[return-value]
 
 
 def _resolve_transfers(
@@ -354,6 +482,8 @@ def attach_models(experiment: Experiment, load: LoadModels, file: str, where: st
     """Make every agent of ``experiment`` start from the saved models ``load`` names."""
     problems: list[Problem] = []
     for agent in experiment.agents:
+        if agent.spec.kind != "palm" or agent.hierarchy is None:
+            continue  # baselines keep no PALM models to start from
         try:
             agent.loaded = load_model_records(load, agent.hierarchy, file, where, Path.cwd())
         except ProblemsError as err:
@@ -480,8 +610,8 @@ def runnable_spec(experiment: Experiment) -> dict[str, Any]:
     ]
     resolved = {a.spec.label: a for a in experiment.agents}
     for agent in data["agents"]:
-        written = agent["hierarchy"]
-        if written.endswith(".json") or "/" in written:
+        written = agent.get("hierarchy")
+        if written is not None and (written.endswith(".json") or "/" in written):
             agent["hierarchy"] = str(files[agent["label"]])
         pre = resolved[agent["label"]].pretrain
         if pre is not None and "hierarchy" in agent["pretrain"]:

@@ -3,7 +3,10 @@
 Randomness flows from the experiment's seed alone: trial ``t`` draws its task from
 ``SeedSequence([seed, t])`` (the same task for every agent), and each agent's environment
 and planner/learner generators from streams keyed by the trial and the agent's label, so
-adding an agent or reordering them changes no one else's results.
+adding an agent or reordering them changes no one else's results.  For the same reason a
+trial's rows do not depend on the process that ran it: :func:`run_experiment` may hand
+(agent, trial) pairs to worker processes (:mod:`~palm_framework.experiments.parallel`) or
+resume a stopped run (:mod:`~palm_framework.experiments.resume`) without changing them.
 
 An agent may start from models: saved ones (``load_models``), ones learned first on other
 tasks (``pretrain``: training task ``i`` of trial ``t`` is drawn from
@@ -15,6 +18,7 @@ from __future__ import annotations
 
 import csv
 import json
+import os
 import zlib
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass
@@ -24,7 +28,15 @@ from typing import Any
 import numpy as np
 
 from palm_framework.agent.palm import EpisodeResult, PalmAgent, PalmSettings
-from palm_framework.experiments.config import Experiment, ResolvedAgent, runnable_spec
+from palm_framework.baselines import Agent, make_baseline
+from palm_framework.experiments.config import (
+    Experiment,
+    ResolvedAgent,
+    agent_trials,
+    runnable_spec,
+)
+from palm_framework.experiments.progress import Progress
+from palm_framework.experiments.resume import Finished
 from palm_framework.experiments.stats import MeanCI, mean_ci
 from palm_framework.protocols import Task
 from palm_framework.transfer.store import ModelRecord, export_model, install
@@ -42,7 +54,8 @@ COLUMNS = (
     "reached_goal",
 )
 
-Progress = Callable[[str, int, int, EpisodeResult], None]
+#: Called after each episode with (agent label, trial, episode, its result).
+EpisodeCallback = Callable[[str, int, int, EpisodeResult], None]
 
 
 def _label_key(label: str) -> int:
@@ -57,11 +70,22 @@ def trial_task(experiment: Experiment, trial: int) -> Task:
 
 def make_agent(
     experiment: Experiment, agent: ResolvedAgent, task: Task, trial: int, registry: Any
-) -> tuple[PalmAgent, np.random.Generator]:
+) -> tuple[Agent, np.random.Generator]:
     """A fresh agent for one trial, and the generator its environment steps draw from."""
     key = _label_key(agent.spec.label)
     seed = experiment.spec.seed
     env_rng = np.random.default_rng(np.random.SeedSequence([seed, trial, 1, key]))
+    if agent.spec.kind != "palm":  # a baseline: same seeds, settings checked at load time
+        baseline = make_baseline(
+            agent.spec.kind,
+            agent.hierarchy,
+            task,
+            registry,
+            np.random.SeedSequence([seed, trial, 2, key]),
+            agent.settings,  # type: ignore[arg-type]
+            agent.spec.step_cap,
+        )
+        return baseline, env_rng
     settings = PalmSettings(
         agent.spec.wait_for_children, agent.spec.step_cap, frozenset(agent.spec.given_models)
     )
@@ -118,7 +142,7 @@ def run_trial(
     agent: ResolvedAgent,
     trial: int,
     registry: Any,
-    progress: Progress | None = None,
+    progress: EpisodeCallback | None = None,
     save_models: Path | None = None,
 ) -> Iterator[dict[str, Any]]:
     """Yield one row per episode of ``agent`` in trial ``trial``; then, with ``save_models``,
@@ -149,34 +173,131 @@ def model_folder(root: Path, label: str, trial: int) -> Path:
     return root / label / f"trial-{trial}"
 
 
+def units_of(experiment: Experiment) -> list[tuple[str, int]]:
+    """Every (agent label, trial) of the experiment, in the canonical order: agents as the
+    experiment lists them, then trials."""
+    return [
+        (a.spec.label, t) for a in experiment.agents for t in range(agent_trials(experiment, a))
+    ]
+
+
 def run_experiment(
     experiment: Experiment,
     registry: Any,
     out: Path,
     progress: Progress | None = None,
     save_models: Path | None = None,
+    *,
+    jobs: int | None = 1,
+    resume: Finished | None = None,
 ) -> Path:
-    """Run every agent's trials, writing each episode's row to ``out/episodes.csv``.
+    """Run every agent's trials (but those ``resume`` holds), writing ``out/episodes.csv``.
 
-    Every row is flushed as soon as its episode ends, so an interrupted run keeps every
-    finished episode.  With ``save_models``, each trial's models are written there as it ends.
+    With one job, trials run in this process and each row is flushed as its episode ends.
+    With ``jobs`` > 1 (``None``: every core), trials run in that many worker processes and
+    each trial's rows are appended, flushed, as it ends; a registry that workers cannot
+    rebuild (see :func:`~palm_framework.experiments.parallel.registry_recipe`) runs
+    in-process.  Either way an interrupted run keeps every finished trial, and when the run
+    ends or stops the file is put in canonical order (:func:`units_of`, then episodes), so
+    its rows do not depend on ``jobs``.  ``resume`` (from
+    :func:`~palm_framework.experiments.resume.finished_trials`) keeps its rows and runs only
+    the other trials.  With ``save_models``, each trial's models are written there as it ends.
     """
+    from palm_framework.experiments.parallel import default_jobs, registry_recipe, run_units
+
     out.mkdir(parents=True, exist_ok=True)
-    (out / "experiment.json").write_text(
-        json.dumps(runnable_spec(experiment), indent=2) + "\n", encoding="utf-8"
-    )
     path = out / "episodes.csv"
-    with path.open("w", newline="", encoding="utf-8") as handle:
+    if resume is None:
+        (out / "experiment.json").write_text(
+            json.dumps(runnable_spec(experiment), indent=2) + "\n", encoding="utf-8"
+        )
+        resume = Finished()
+    write_rows(path, resume.rows)
+    units = units_of(experiment)
+    todo = [u for u in units if u not in resume.units]
+    workers = min(default_jobs() if jobs is None else max(1, jobs), len(todo))
+    recipe = registry_recipe(registry) if workers > 1 else None
+    if recipe is None:
+        workers = min(1, workers)
+    save_models = save_models.resolve() if save_models is not None else None
+    agents = {a.spec.label: a for a in experiment.agents}
+    if progress is not None:
+        progress.start(len(units), len(units) - len(todo), experiment.spec.episodes, workers)
+    try:
+        with path.open("a", newline="", encoding="utf-8") as handle:
+            writer = csv.DictWriter(handle, fieldnames=COLUMNS)
+
+            def trial_done(unit: tuple[str, int], rows: list[dict[str, Any]]) -> None:
+                writer.writerows(rows)
+                handle.flush()
+                if progress is not None:
+                    progress.trial_done(*unit, rows)
+
+            if recipe is not None:
+                on_episode = progress.episode if progress is not None else None
+                spec = runnable_spec(experiment)
+                run_units(
+                    spec,
+                    experiment.source,
+                    recipe,
+                    todo,
+                    workers,
+                    trial_done,
+                    on_episode=on_episode,
+                    save_models=save_models,
+                )
+            else:
+                for label, trial in todo:
+                    rows = []
+                    each = _episode_reporter(progress)
+                    for row in run_trial(
+                        experiment, agents[label], trial, registry, each, save_models
+                    ):
+                        writer.writerow(row)
+                        handle.flush()
+                        rows.append(row)
+                    if progress is not None:
+                        progress.trial_done(label, trial, rows)
+    finally:
+        if progress is not None:
+            progress.close()
+        sort_rows(path, [a.spec.label for a in experiment.agents])
+    return path
+
+
+def _episode_reporter(progress: Progress | None) -> EpisodeCallback | None:
+    if progress is None:
+        return None
+    return lambda agent, trial, episode, _result: progress.episode(agent, trial, episode)
+
+
+def write_rows(path: Path, rows: list[dict[str, Any]]) -> None:
+    """Write ``path`` anew with the header and ``rows``; atomically, so a kill leaves the old
+    file or the new one, never half of one."""
+    partial = path.with_name(path.name + ".partial")
+    with partial.open("w", newline="", encoding="utf-8") as handle:
         writer = csv.DictWriter(handle, fieldnames=COLUMNS)
         writer.writeheader()
-        handle.flush()
-        for agent in experiment.agents:
-            for trial in range(experiment.spec.trials):
-                rows = run_trial(experiment, agent, trial, registry, progress, save_models)
-                for row in rows:
-                    writer.writerow(row)
-                    handle.flush()
-    return path
+        writer.writerows(rows)
+    os.replace(partial, path)
+
+
+def sort_rows(path: Path, labels: list[str]) -> None:
+    """Put ``path``'s rows in canonical order (agents in ``labels`` order, trials,
+    episodes), rewriting it only if they are not."""
+    rows = read_rows(path)
+    rank = {label: i for i, label in enumerate(labels)}
+
+    def key(row: dict[str, str]) -> tuple[int, str, int, int]:
+        try:
+            return (rank.get(row["agent"], len(rank)), row["agent"], int(row["trial"]),
+                    int(row["episode"]))  # fmt: skip
+        except (TypeError, ValueError):
+            return (len(rank) + 1, "", 0, 0)
+
+    ordered = sorted(rows, key=key)
+    if ordered != rows:
+        write_rows(path, ordered)
 
 
 @dataclass(frozen=True)

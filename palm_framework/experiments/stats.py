@@ -75,3 +75,12 @@ def mean_ci(values: Sequence[float]) -> MeanCI:
         return MeanCI(mean, math.inf, 1)
     var = sum((v - mean) ** 2 for v in values) / (n - 1)
     return MeanCI(mean, t_critical(n - 1) * math.sqrt(var / n), n)
+
+
+def mean_ci_over_trials(groups: Sequence[Sequence[float]]) -> MeanCI:
+    """The mean over trials of each trial's mean, with a 95% interval over the trial means;
+    with a single trial, over its values (so one trial still says how spread they are)."""
+    groups = [g for g in groups if len(g)]
+    if len(groups) == 1:
+        return mean_ci(groups[0])
+    return mean_ci([sum(g) / len(g) for g in groups])
