@@ -49,11 +49,12 @@ def _parser() -> argparse.ArgumentParser:
     )
     sub = parser.add_subparsers(dest="command", required=True)
 
-    run = sub.add_parser("run", help="run an experiment file or a built-in preset")
+    run = sub.add_parser("run", help="run experiment files or built-in presets")
     run.add_argument(
         "experiment",
-        nargs="?",
-        help=f"experiment file or preset name (default {DEFAULT_EXPERIMENT})",
+        nargs="*",
+        help=f"experiment files, preset names or folders of experiment files (default "
+        f"{DEFAULT_EXPERIMENT}); with several, --out is the folder that gets one run folder each",
     )
     run.add_argument("--trials", type=int, help="override the number of trials")
     run.add_argument("--episodes", type=int, help="override the episodes per trial")
@@ -92,7 +93,7 @@ def _parser() -> argparse.ArgumentParser:
         metavar="NAMES",
         help="with --load-models: load only these subtasks' models (comma-separated)",
     )
-    run.set_defaults(handler=_cmd_run)
+    run.set_defaults(handler=_cmd_run_many)
 
     validate = sub.add_parser("validate", help="check hierarchy or experiment files")
     validate.add_argument("files", nargs="+")
@@ -172,6 +173,38 @@ def _registry(args: argparse.Namespace) -> Any:
 
 
 # --------------------------------------------------------------------------- commands
+
+
+def _cmd_run_many(args: argparse.Namespace) -> int:
+    """``palm run`` of zero, one or several experiments; a folder stands for its files."""
+    names: list[str] = []
+    many = len(args.experiment) > 1
+    for item in args.experiment:
+        folder = Path(item)
+        if folder.is_dir():
+            files = sorted(str(f) for f in folder.glob("*.json"))
+            if not files:
+                raise ProblemsError([Problem(item, "", "a folder without experiment files")])
+            names += files
+            many = True
+        else:
+            names.append(item)
+    if not many:
+        args.experiment = names[0] if names else None
+        return _cmd_run(args)
+    if args.resume is not None:
+        raise ProblemsError(
+            [Problem("command line", "--resume", "resumes one run folder; give no EXPERIMENT")]
+        )
+    parent = args.out or Path("runs") / f"all-{time.strftime('%Y%m%d-%H%M%S')}"
+    status = 0
+    for name in names:
+        one = argparse.Namespace(**vars(args))
+        one.experiment = name
+        one.out = parent / Path(name).stem
+        status = max(status, _cmd_run(one))
+    print(f"{len(names)} experiment(s) -> {parent}")
+    return status
 
 
 def _cmd_run(args: argparse.Namespace) -> int:

@@ -45,3 +45,20 @@ def test_an_agent_runs_only_its_own_trials_and_resume_knows_it(tmp_path, capsys)
     args = ["run", str(file), "--quiet", "--jobs", "1", "--no-plot", "--trials", "2"]
     assert main([*args, "--out", str(capped)]) == 0
     assert units(capped) == {"palm-et": {0, 1}, "flat": {0}, "capped": {0, 1}}
+
+
+def test_several_experiments_and_folders_run_into_one_folder_each(tmp_path, capsys) -> None:
+    folder = tmp_path / "figures"
+    folder.mkdir()
+    for name, layout in (("b-small", "small"), ("a-classic", "classic")):
+        spec = {**EXPERIMENT, "name": name, "options": {"layout": layout}, "trials": 1}
+        (folder / f"{name}.json").write_text(json.dumps(spec))
+    out = tmp_path / "all"
+    args = ["run", str(folder), "taxi-small", "--trials", "1", "--episodes", "2", "--quiet"]
+    assert main([*args, "--jobs", "1", "--no-plot", "--out", str(out)]) == 0
+    assert sorted(p.name for p in out.iterdir()) == ["a-classic", "b-small", "taxi-small"]
+    assert units(out / "taxi-small") == {"palm-et": {0}, "palm-ht": {0}, "rmax-flat": {0}}
+    assert "3 experiment(s) -> " in capsys.readouterr().out
+    # one run folder only: --resume with several experiments is refused
+    assert main(["run", str(folder), "--resume", str(out / "b-small")]) == 2
+    assert "resumes one run folder" in capsys.readouterr().err
