@@ -350,3 +350,38 @@ def test_chain_solved_end_to_end_by_rmax_and_value_iteration() -> None:
     outs = {o.next_state: o.probability for o in learner.model.outcomes(ids[4], RIGHT)}
     assert set(outs) <= {ids[4], ids[5]}
     assert sum(outs.values()) == pytest.approx(1.0)
+
+
+def test_the_change_log_lets_a_plan_outlive_changes_it_cannot_see() -> None:
+    """Two separate chains 0 -> 1 and 2 -> 3: what is learned about one cannot change the
+    plan of the other, so value iteration keeps that plan; a change inside it replans."""
+    learner = make_rmax(m=1, space=make_space(4))
+    model = learner.model
+    learner.update(0, 1, 1, 5.0, 1)  # chain A known: 0 -(1)-> 1
+    vi = ValueIteration(ValueIterationSettings(), np.random.default_rng(0))
+    vi.plan(model, 0)
+    assert vi.plans_computed == 1
+    learner.update(2, 0, 3, -1.0, 1)  # chain B only
+    assert model.changed_since((0, 0)) == [0, 1, 2, 3, 0, 2]  # interned states, then pairs
+    assert vi.plan(model, 0) in (0, 1) and vi.plans_computed == 1  # kept: B is out of reach
+    assert vi.plans_reused == 1
+    learner.update(1, 0, 0, -1.0, 1)  # inside the plan's reach: a replan, and still exact
+    action = vi.plan(model, 0)
+    assert vi.plans_computed == 2
+    fresh = ValueIteration(ValueIterationSettings(), np.random.default_rng(0))
+    _, _, q = fresh.solve(model, 0)
+    assert q[0][action] == max(q[0].values())
+    # the row handed to planners is one object while the state is unchanged
+    assert model.outcome_rows(2) is model.outcome_rows(2)
+    before = model.outcome_rows(2)
+    learner.update(2, 1, 2, -1.0, 1)
+    assert model.outcome_rows(2) is not before
+    assert model.outcome_rows(2) == tuple(model.outcomes(2, a) for a in model.actions(2))
+
+
+def test_loading_counts_invalidates_every_plan() -> None:
+    learner = make_rmax(m=1, space=make_space(2))
+    learner.update(0, 1, 1, 5.0, 1)
+    mark = learner.model.change_mark()
+    learner.load_counts(learner.export_counts())
+    assert learner.model.changed_since(mark) is None
