@@ -96,3 +96,21 @@ def test_the_papers_order_of_cumulative_steps(run) -> None:
     _, _, table, _ = run
     cumulative = {a: table[a]["steps"].sum(axis=1).mean() for a in AGENTS}
     assert cumulative["palm-ac"] < cumulative["palm-hc"] < cumulative["palm-ec"], cumulative
+
+
+@pytest.mark.parametrize(
+    "preset",
+    ["cleanup-3rooms-7x7", "cleanup-2rooms-5x5-1target", "cleanup-2rooms-5x5-2targets"],
+)
+def test_the_other_presets_run(preset, tmp_path) -> None:
+    """A short run of each other preset: every agent's episodes are valid and never shorter
+    than the shortest path (their full runs are reported in docs/cleanup.md)."""
+    registry = default_registry()
+    experiment = load_experiment(preset, registry)
+    assert [a.spec.label for a in experiment.agents] == ["palm-ec", "palm-ac", "palm-hc"]
+    experiment.spec.trials, experiment.spec.episodes = 1, 15
+    rows = read_rows(run_experiment(experiment, registry, tmp_path))
+    optimum = shortest_path(trial_task(experiment, 0))
+    assert len(rows) == 3 * 15
+    assert all(int(r["steps"]) >= optimum for r in rows)
+    assert all(r["reached_goal"] == "1" for r in rows if int(r["episode"]) > 10)
