@@ -196,6 +196,7 @@ def _cmd_run_many(args: argparse.Namespace) -> int:
         raise ProblemsError(
             [Problem("command line", "--resume", "resumes one run folder; give no EXPERIMENT")]
         )
+    _check_all(names, args)
     parent = args.out or Path("runs") / f"all-{time.strftime('%Y%m%d-%H%M%S')}"
     status = 0
     for name in names:
@@ -205,6 +206,35 @@ def _cmd_run_many(args: argparse.Namespace) -> int:
         status = max(status, _cmd_run(one))
     print(f"{len(names)} experiment(s) -> {parent}")
     return status
+
+
+def _check_all(names: list[str], args: argparse.Namespace) -> None:
+    """Before a batch runs anything: every experiment checks, and no two would write into
+    the same run folder (named after the file)."""
+    from palm_framework.experiments.config import load_experiment
+
+    registry = _registry(args)
+    agents = args.agents.split(",") if args.agents else None
+    problems: list[Problem] = []
+    folders: dict[str, str] = {}
+    for name in names:
+        stem = Path(name).stem
+        if stem in folders:
+            problems.append(
+                Problem(
+                    name,
+                    "",
+                    f"its run folder {stem!r} would be the one of {folders[stem]}; "
+                    "run them separately, with different --out",
+                )
+            )
+        folders.setdefault(stem, name)
+        try:
+            load_experiment(name, registry, agents)
+        except ProblemsError as err:
+            problems.extend(err.problems)
+    if problems:
+        raise ProblemsError(problems)
 
 
 def _cmd_run(args: argparse.Namespace) -> int:

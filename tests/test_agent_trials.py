@@ -62,3 +62,17 @@ def test_several_experiments_and_folders_run_into_one_folder_each(tmp_path, caps
     # one run folder only: --resume with several experiments is refused
     assert main(["run", str(folder), "--resume", str(out / "b-small")]) == 2
     assert "resumes one run folder" in capsys.readouterr().err
+
+
+def test_a_batch_is_checked_whole_before_anything_runs(tmp_path, capsys) -> None:
+    for folder in ("a", "b"):
+        (tmp_path / folder).mkdir()
+        (tmp_path / folder / "same.json").write_text(json.dumps(EXPERIMENT))
+    (tmp_path / "b" / "broken.json").write_text(json.dumps({"name": "broken"}))
+    out = tmp_path / "out"
+    args = ["run", str(tmp_path / "a" / "same.json"), str(tmp_path / "b"), "--out", str(out)]
+    assert main([*args, "--quiet"]) == 2
+    err = capsys.readouterr().err
+    assert "broken.json: domain: missing required field 'domain'" in err
+    assert "its run folder 'same' would be the one of" in err
+    assert not out.exists()  # nothing ran

@@ -281,6 +281,10 @@ def test_sampling_is_seeded() -> None:
         ({"blocks": 1, "targets": 2}, "targets (2) exceeds blocks (1)"),
         ({"layout": "two_rooms", "blocks": 3, "targets": 3}, "2 rooms"),
         ({"layout": "four_rooms"}, "three_rooms"),
+        (
+            {"layout": "two_rooms", "blocks": 14},
+            "need 15 open cells; layout 'two_rooms' on 7 x 5 has 14",
+        ),
     ],
 )
 def test_bad_options_say_what_is_wrong(options, message) -> None:
@@ -292,3 +296,16 @@ def test_bad_options_say_what_is_wrong(options, message) -> None:
 def test_a_block_off_the_open_cells_is_refused() -> None:
     with pytest.raises(ValueError, match=r"b0 starts on \(3, 2\), which is not an open cell"):
         task_with((1, 3, "north"), (3, 2, "bag", "red"))
+
+
+def test_a_sampler_that_gives_up_says_why() -> None:
+    from palm_framework.errors import RunError
+
+    # two rooms, two targets: both rooms must differ in color and neither target may start
+    # in the room of its color; one draw is rarely enough
+    opts = CleanupOptions(layout="two_rooms", width=5, height=5, blocks=2, targets=2)
+    with pytest.raises(RunError, match="no valid Cleanup task in 1 draws"):
+        for seed in range(50):
+            CleanupDomain().sample_task(
+                opts.model_copy(update={"max_resamples": 1}), np.random.default_rng(seed)
+            )

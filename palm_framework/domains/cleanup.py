@@ -23,6 +23,7 @@ from typing import Any, ClassVar, Literal
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
+from palm_framework.errors import RunError
 from palm_framework.hookspecs import Register, hookimpl
 from palm_framework.protocols import ClassSpec, HelperSpec, PrimitiveSpec
 from palm_framework.state import Action, State, StateLayout
@@ -68,6 +69,12 @@ class CleanupOptions(BaseModel):
         if self.targets > self.blocks:
             raise ValueError(f"targets ({self.targets}) exceeds blocks ({self.blocks})")
         rooms = len(_room_bounds(self.layout, self.width, self.height))
+        cells = len(FloorPlan.of(self.layout, self.width, self.height, ["gray"] * rooms).open_cells)
+        if self.blocks + 1 > cells:
+            raise ValueError(
+                f"{self.blocks} blocks and the agent need {self.blocks + 1} open cells; "
+                f"layout {self.layout!r} on {self.width} x {self.height} has {cells}"
+            )
         if self.targets > rooms:
             raise ValueError(
                 f"{self.targets} targets need as many distinct room colors; "
@@ -500,7 +507,11 @@ class CleanupDomain:
             task = _draw_task(opts, rng)
             if task is not None and not task.is_terminal(task.initial_state()):
                 return task
-        raise ValueError(f"no valid Cleanup task in {opts.max_resamples} draws for {opts}")
+        raise RunError(
+            f"no valid Cleanup task in {opts.max_resamples} draws ({opts}): every draw was "
+            "already a goal or left a target without an allowed color; allow more draws "
+            "(max_resamples) or change the options"
+        )
 
 
 def _draw_task(opts: CleanupOptions, rng: np.random.Generator) -> CleanupTask | None:

@@ -65,7 +65,10 @@ def summary_rows(
         trials = by_trial(rows, agent)
         if not trials:
             continue
+        # An interrupted run may hold trials of different lengths: compare them over the
+        # episodes every trial has.
         episodes = min(len(t) for t in trials)
+        trials = [t[:episodes] for t in trials]
         head, tail = min(first, episodes), min(last, episodes)
         firsts = [t[:head] for t in trials]
         lasts = [t[-tail:] for t in trials]

@@ -346,24 +346,6 @@ class ValueIteration:
             states, active_arr, np.asarray(pair_action, dtype=np.int64), starts, q, v, report
         )
 
-    def _greedy(self, sol: _Solution) -> np.ndarray:
-        """Per active state, a uniformly drawn action among those within TIE_TOLERANCE."""
-        starts, q = sol.seg_starts, sol.q
-        counts = np.diff(np.append(starts, len(q)))
-        seg = np.repeat(np.arange(len(starts)), counts)
-        best = np.maximum.reduceat(q, starts)
-        tied = q >= best[seg] - TIE_TOLERANCE
-        keys = np.where(tied, 0.0, -1.0)
-        multi = np.add.reduceat(tied, starts)[seg] > 1
-        draw = tied & multi
-        n_draw = int(draw.sum())
-        if n_draw:
-            keys[draw] = self.rng.random(n_draw)
-        top = keys == np.maximum.reduceat(keys, starts)[seg]
-        chosen = np.flatnonzero(top)
-        _, first = np.unique(seg[chosen], return_index=True)
-        return sol.pair_action[chosen[first]]
-
 
 def solve(
     model: LearnedModel, state: int, settings: ValueIterationSettings | None = None
