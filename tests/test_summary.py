@@ -94,3 +94,19 @@ def test_the_files_hold_the_figures_in_the_experiments_agent_order(tmp_path) -> 
     text = md_path.read_text()
     assert "| a | 2 | 4 | 29.0 ± 12.7 | -1.25 ± 9.53 | 7.250 ± 3.176 | 4.500 ± 6.353 |" in text
     assert "steps, first 4 | steps, last 2" in text
+
+
+def test_trials_of_different_lengths_are_compared_over_the_episodes_all_have(tmp_path) -> None:
+    """An interrupted run: trial 1 of agent a stopped after 3 episodes."""
+    run = read_run(write_folder(tmp_path / "run"))
+    rows = [
+        r for r in run.rows if not (r["agent"] == "a" and r["trial"] == "1" and r["episode"] == "4")
+    ]
+    (a,) = summary_rows(rows, ["a"], last=2, first=2)
+    assert a.episodes == 3
+    # cumulative steps over 3 episodes: 24 and 28
+    assert (a.cumulative_steps.mean, a.cumulative_steps.half_width) == pytest.approx(
+        (26, T95_1 * 2)
+    )
+    # the last two of those three: means 7 and 8
+    assert a.last_steps.mean == pytest.approx(7.5)
