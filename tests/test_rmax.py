@@ -362,7 +362,7 @@ def test_the_change_log_lets_a_plan_outlive_changes_it_cannot_see() -> None:
     vi.plan(model, 0)
     assert vi.plans_computed == 1
     learner.update(2, 0, 3, -1.0, 1)  # chain B only
-    assert model.changed_since((0, 0)) == [0, 1, 2, 3, 0, 2]  # interned states, then pairs
+    assert model.changed_since((0, 0, 0)) == [0, 1, 2, 3, 0, 2]  # interned states, then pairs
     assert vi.plan(model, 0) in (0, 1) and vi.plans_computed == 1  # kept: B is out of reach
     assert vi.plans_reused == 1
     learner.update(1, 0, 0, -1.0, 1)  # inside the plan's reach: a replan, and still exact
@@ -385,3 +385,17 @@ def test_loading_counts_invalidates_every_plan() -> None:
     mark = learner.model.change_mark()
     learner.load_counts(learner.export_counts())
     assert learner.model.changed_since(mark) is None
+
+
+def test_a_long_change_log_starts_afresh(monkeypatch) -> None:
+    monkeypatch.setattr(rmax_module, "CHANGE_LOG_LIMIT", 3)
+    learner = make_rmax(m=1, space=make_space(4))
+    mark = learner.model.change_mark()
+    learner.update(0, 0, 1, 0.0, 1)
+    learner.update(1, 0, 2, 0.0, 1)
+    assert learner.model.changed_since(mark) == [0, 1]
+    learner.update(2, 0, 3, 0.0, 1)  # the third entry restarts the log
+    assert learner.model.changed_since(mark) is None
+    fresh = learner.model.change_mark()
+    learner.update(3, 0, 0, 0.0, 1)
+    assert learner.model.changed_since(fresh) == [3]

@@ -50,8 +50,8 @@ class RMaxSettings(BaseModel, extra="forbid"):
     )
 
 
-#: In a model's change log: every state may have changed (counts were replaced).
-EVERYTHING = -2
+#: A model's change log is started afresh (and older marks answer "everything") at this length.
+CHANGE_LOG_LIMIT = 10_000
 
 
 class RMaxModel:
@@ -66,6 +66,7 @@ class RMaxModel:
         "_changed",
         "_changes",
         "_known",
+        "_log_epoch",
         "_max_seen",
         "_min_seen",
         "_rows",
@@ -88,8 +89,9 @@ class RMaxModel:
         #: state -> (its applicable actions, their outcomes), rebuilt when either changes
         self._rows: dict[int, tuple[tuple[int, ...], tuple[tuple[Outcome, ...], ...]]] = {}
         self._changes = 0
-        #: the state of every change of a pair, in order; EVERYTHING when all may have moved
+        #: the state of every change of a pair since the log was last started, in order
         self._changed: list[int] = []
+        self._log_epoch = 0  # how many times the log was started afresh
         self._min_seen = math.inf
         self._max_seen = -math.inf
 
@@ -107,18 +109,22 @@ class RMaxModel:
         """The frozen outcome tuple of a known pair, else the shared imagined one."""
         return self._known.get((state, action), self._unknown)
 
-    def change_mark(self) -> tuple[int, int]:
+    def change_mark(self) -> tuple[int, int, int]:
         """A mark of the model as it is now, for :meth:`changed_since`."""
-        return len(self.space.changed), len(self._changed)
+        return self._log_epoch, len(self.space.changed), len(self._changed)
 
-    def changed_since(self, mark: tuple[int, int]) -> list[int] | None:
+    def changed_since(self, mark: tuple[int, int, int]) -> list[int] | None:
         """The states whose actions, ending or outcomes changed after ``mark`` (new states
         included), or None when the whole model may have changed."""
-        spaced, learned = mark
-        mine = self._changed[learned:]
-        if EVERYTHING in mine:
+        epoch, spaced, learned = mark
+        if epoch != self._log_epoch:
             return None
-        return [*self.space.changed[spaced:], *mine]
+        return [*self.space.changed[spaced:], *self._changed[learned:]]
+
+    def _restart_log(self) -> None:
+        """Forget the change log: every older mark now means "anything may have changed"."""
+        self._changed = []
+        self._log_epoch += 1
 
     def outcome_rows(self, state: int) -> tuple[tuple[Outcome, ...], ...]:
         """The outcomes of every applicable action of ``state``, in ``actions`` order.
@@ -156,6 +162,8 @@ class RMaxModel:
         self._known[pair] = outs
         self._rows.pop(pair[0], None)
         self._changed.append(pair[0])
+        if len(self._changed) >= CHANGE_LOG_LIMIT:
+            self._restart_log()
         self._changes += 1
 
 
@@ -259,7 +267,7 @@ class RMax:
         for pair, tally in sorted(tallies.items()):
             if tries[pair] >= self.m:
                 model._set_known(pair, tally)
-        model._changed.append(EVERYTHING)
+        model._restart_log()
         model._changes += 1
 
 
