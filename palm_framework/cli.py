@@ -77,6 +77,11 @@ def _parser() -> argparse.ArgumentParser:
     )
     run.add_argument("--no-plot", action="store_true", help="do not draw plot.png at the end")
     run.add_argument(
+        "--no-report",
+        action="store_true",
+        help="do not write report.html at the end (which replays trial 0 for its episodes)",
+    )
+    run.add_argument(
         "--save-models",
         type=Path,
         metavar="DIR",
@@ -122,6 +127,9 @@ def _parser() -> argparse.ArgumentParser:
     )
     play.add_argument("--seed", type=int, help="override the seed")
     play.add_argument("--max-steps", type=int, default=200, help="steps shown at most")
+    play.add_argument(
+        "--out", type=Path, metavar="FILE", help="draw the episode: FILE.gif animated, .png a sheet"
+    )
     play.set_defaults(handler=_cmd_play)
 
     optimum = sub.add_parser("optimum", help="exact optimal expected steps: flat and per hierarchy")
@@ -133,15 +141,23 @@ def _parser() -> argparse.ArgumentParser:
     plot.add_argument("folder", type=Path, metavar="DIR", help="a folder palm run wrote")
     plot.add_argument(
         "--metric",
-        choices=["reward", "steps"],
-        help="what is summed over episodes (default: reward for Taxi, steps otherwise)",
+        choices=["reward", "steps", "seconds"],
+        help="what is drawn (default: reward for Taxi, steps otherwise; seconds: time per "
+        "episode, in ms)",
     )
     plot.add_argument("--out", type=Path, metavar="FILE", help="the image (default DIR/plot.png)")
+    from palm_framework.pictures.commands import add_plot_options
+
+    add_plot_options(plot)
     plot.set_defaults(handler=_cmd_plot)
 
     summary = sub.add_parser("summary", help="write and print a run's summary table")
     summary.add_argument("folder", type=Path, metavar="DIR", help="a folder palm run wrote")
     summary.set_defaults(handler=_cmd_summary)
+
+    from palm_framework.pictures.commands import add_commands
+
+    add_commands(sub)  # draw, report, inspect
     return parser
 
 
@@ -307,6 +323,10 @@ def _cmd_run(args: argparse.Namespace) -> int:
     print(f"episodes: {path}")
     for line in _write_results(out, plot=not args.no_plot):
         print(line)
+    if not args.no_report:
+        from palm_framework.pictures.report import write_report
+
+        print(f"report: {write_report([out], out / 'report.html', registry)}")
     if args.save_models is not None:
         print(f"models: {args.save_models}")
     return 0
@@ -515,6 +535,11 @@ def _cmd_play(args: argparse.Namespace) -> int:
     palm, env_rng = make_agent(experiment, agent, task, 0, registry)
     for _ in range(args.train):
         palm.run_episode(env_rng)
+    if args.out is not None:
+        from palm_framework.pictures.frames import play_to_file
+
+        print(play_to_file(palm, task, env_rng, args.out, args.max_steps, agent.spec.label))
+        return 0
     shown = 0
 
     def show(stack: list[str], action: Any, state: Any, reward: float) -> None:
@@ -543,7 +568,10 @@ def _cmd_plot(args: argparse.Namespace) -> int:
     from palm_framework.experiments.summary import run_summary, write_summary
 
     run = read_run(args.folder)
-    print(f"plot: {plot_run(run, args.metric, args.out)}")
+    from palm_framework.pictures.commands import plot_view
+
+    view, window = plot_view(args)
+    print(f"plot: {plot_run(run, args.metric, args.out, view, window, args.log)}")
     csv_path, md_path = write_summary(run, run_summary(run))
     print(f"summary: {md_path} (and {csv_path.name})")
     return 0

@@ -105,6 +105,22 @@ class Task(Protocol):
 
 
 @runtime_checkable
+class RendersRGB(Protocol):
+    """An optional capability of a :class:`Task`: it can draw a state as a picture.
+
+    Not part of the :class:`Task` contract: a task may be text-only.  Commands that need
+    pictures (``palm play --out``, the episodes of ``palm report``) ask for it with
+    ``isinstance(task, RendersRGB)`` and refuse cleanly without it; a Gymnasium wrapper can
+    serve ``render_mode="rgb_array"`` from it.  The built-in Taxi and Cleanup tasks have it.
+    """
+
+    def render_rgb(self, state: State) -> np.ndarray:
+        """The state as a ``height x width x 3`` ``uint8`` array; the same size for every
+        state of the task, so frames stack into an animation."""
+        ...
+
+
+@runtime_checkable
 class Domain(Protocol):
     """A family of tasks: object classes, primitives, helpers, and a task sampler."""
 

@@ -88,7 +88,7 @@ def test_plot_writes_a_png(tmp_path) -> None:
     assert path == tmp_path / "run" / "plot.png"
     assert path.read_bytes()[:8] == PNG_SIGNATURE
     height, width, _ = imread(path).shape
-    assert (width, height) == (800, 500)
+    assert (width, height) == (850, 600)  # one paper column, 3.4 x 2.4 inches at 250 dpi
 
 
 def test_palm_plot_and_summary_on_the_command_line(tmp_path, capsys) -> None:

@@ -369,6 +369,13 @@ class CleanupTask:
 
     # ----------------------------------------------------------------- rendering
 
+    def render_rgb(self, state: State) -> np.ndarray:
+        """The optional picture capability: the state as an RGB array (see
+        :mod:`palm_framework.domains.rgb`)."""
+        from palm_framework.domains.rgb import cleanup_rgb
+
+        return cleanup_rgb(self, state)
+
     def render(self, state: State) -> str:
         """A map, north up: ``#`` wall, ``.`` open, ``=`` door, the agent as ``^ v > <``
         (its facing), blocks by number; then one line per room and per block.  A cell of a

@@ -388,6 +388,13 @@ class TaxiTask:
         lines.extend(self._passenger_line(name, v) for name in self.passenger_names)
         return "\n".join(lines)
 
+    def render_rgb(self, state: State) -> np.ndarray:
+        """The optional picture capability: the state as an RGB array (see
+        :mod:`palm_framework.domains.rgb`)."""
+        from palm_framework.domains.rgb import taxi_rgb
+
+        return taxi_rgb(self, state)
+
     def helper(self, name: str) -> Callable[..., Any]:
         """``depot_at(state, x, y)``, ``passenger_at_goal(state, p)``; with fuel also
         ``at_station(state, x, y)``."""
