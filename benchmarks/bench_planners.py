@@ -8,11 +8,15 @@ in this same run (the machine is shared and noisy; ratios travel better than mil
 
     python benchmarks/bench_planners.py [--episodes 300] [--planners value_iteration,uct,brtdp]
                                         [--preset taxi-classic-fickle]
+
+A planner may carry settings, ``NAME:KEY=VALUE:...`` (values are JSON, else strings), such as
+``uct:backup=bellman``.
 """
 
 from __future__ import annotations
 
 import argparse
+import json
 import statistics
 import sys
 import tempfile
@@ -33,12 +37,25 @@ from palm_framework.plugins import default_registry
 BASELINE = "value_iteration"
 
 
+def planner_choice(planner: str) -> PluginChoice:
+    """``NAME`` or ``NAME:KEY=VALUE:...`` as a plugin choice."""
+    name, *pairs = planner.split(":")
+    params = {}
+    for pair in pairs:
+        key, _, text = pair.partition("=")
+        try:
+            params[key] = json.loads(text)
+        except json.JSONDecodeError:
+            params[key] = text
+    return PluginChoice(name=name, params=params)
+
+
 def planner_agent(experiment, registry, planner: str) -> ResolvedAgent:
     """PALM-ET with ``planner`` in every subtask, resolved like an experiment file's agent."""
     spec = AgentSpec(
-        label=f"et-{planner}",
+        label=f"et-{planner.replace(':', '-').replace('=', '-')}",
         hierarchy="taxi-expert",
-        overrides=Overrides(defaults=SubtaskOverride(planner=PluginChoice(name=planner))),
+        overrides=Overrides(defaults=SubtaskOverride(planner=planner_choice(planner))),
     )
     data = experiment.spec.model_dump(mode="json", by_alias=True, exclude_none=True)
     data["agents"] = [spec.model_dump(mode="json", exclude_none=True)]
@@ -54,7 +71,8 @@ def measure(preset: str, planners: list[str], episodes: int) -> dict[str, dict[s
         rows = read_rows(run_experiment(experiment, registry, Path(tmp)))
     out = {}
     for planner in planners:
-        mine = [r for r in rows if r["agent"] == f"et-{planner}"]
+        label = f"et-{planner.replace(':', '-').replace('=', '-')}"
+        mine = [r for r in rows if r["agent"] == label]
         mine.sort(key=lambda r: int(r["episode"]))
 
         def per_decision(part: list[dict[str, str]]) -> float:
@@ -92,10 +110,11 @@ def main() -> int:
         ("early_ms", "early"),
         ("total_s", "run s"),
     ]
-    print(f"{'planner':<16}" + "".join(f"{title:>22}" for _, title in columns) + "  last-50 steps")
+    width = max(16, *(len(p) + 1 for p in stats))
+    print(f"{'planner':<{width}}" + "".join(f"{t:>22}" for _, t in columns) + "  last-50 steps")
     for planner, s in stats.items():
         cells = "".join(f"{s[key]:>13.3f} ({s[key] / base[key]:>5.1f}x)" for key, _ in columns)
-        print(f"{planner:<16}{cells}  {s['steps']:>13.2f}")
+        print(f"{planner:<{width}}{cells}  {s['steps']:>13.2f}")
     return 0
 
 

@@ -254,7 +254,7 @@ def _check_all(names: list[str], args: argparse.Namespace) -> None:
 
 
 def _cmd_run(args: argparse.Namespace) -> int:
-    from palm_framework.experiments.config import agent_trials
+    from palm_framework.experiments.config import agent_trials, load_notes
     from palm_framework.experiments.parallel import default_jobs
     from palm_framework.experiments.progress import make_progress
     from palm_framework.experiments.resume import finished_trials
@@ -281,6 +281,8 @@ def _cmd_run(args: argparse.Namespace) -> int:
         spec = experiment.spec
         out = args.out or Path("runs") / f"{spec.name}-{time.strftime('%Y%m%d-%H%M%S')}"
         finished = None
+    for note in load_notes(experiment):
+        print(f"warning: {note}", file=sys.stderr)
     spec = experiment.spec
     total = len(units_of(experiment))
     todo = total - (len(finished.units) if finished else 0)

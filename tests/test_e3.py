@@ -518,3 +518,13 @@ def test_palm_with_e3_everywhere_settles_on_15_steps(
         assert steps[0] > 15
         assert steps[-15:] == [15] * 15, (seed, steps)
         assert all(isinstance(model.learner, E3) for model in agent.models.values())
+
+
+def test_reward_bounds_leave_out_the_failure_of_a_subtask_without_one() -> None:
+    space = AbstractSpace()
+    space.observe("s", Ending.RUNNING, (0,))
+    context = LearnerContext(
+        space, 0.9, REWARDS, np.random.default_rng(0), extra={"has_failure": False}
+    )
+    assert E3(E3Settings(), context).model.reward_bounds() == (-1.0, 10.0)
+    assert make_e3(space).model.reward_bounds() == (-10.0, 10.0)

@@ -11,9 +11,13 @@ from pydantic import ValidationError
 
 from palm_framework import hookspecs
 from palm_framework.abstract_space import AbstractSpace, Ending
+from palm_framework.agent.palm import PalmAgent
+from palm_framework.domains.taxi import TaxiDomain, TaxiOptions
+from palm_framework.hierarchy.loader import load_hierarchy
 from palm_framework.learners import rmax as rmax_module
 from palm_framework.learners.rmax import RMax, RMaxSettings
 from palm_framework.planners.value_iteration import ValueIteration, ValueIterationSettings
+from palm_framework.plugins import default_registry
 from palm_framework.protocols import (
     IMAGINED,
     LearnedModel,
@@ -399,3 +403,21 @@ def test_a_long_change_log_starts_afresh(monkeypatch) -> None:
     fresh = learner.model.change_mark()
     learner.update(3, 0, 0, 0.0, 1)
     assert learner.model.changed_since(fresh) == [3]
+
+
+def test_reward_bounds_hold_only_the_pseudo_rewards_a_subtask_can_give() -> None:
+    # In ET only put(p) has a failure: the other models can never be paid -10.
+    registry = default_registry()
+    task = TaxiDomain().sample_task(TaxiOptions(layout="classic"), np.random.default_rng(0))
+    hierarchy = load_hierarchy(registry.hierarchy("taxi-expert"), registry)
+    agent = PalmAgent(hierarchy, task, registry, 0)
+    agent.run_episode(np.random.default_rng(0))
+    bounds = {name: m.learner.model.reward_bounds() for (name, _), m in agent.models.items()}
+    assert bounds == {
+        "root": (0.0, 10.0),
+        "get": (0.0, 10.0),
+        "navigate": (0.0, 10.0),
+        "put": (-10.0, 10.0),
+    }
+    # a context that does not say keeps the failure pseudo-reward, as before
+    assert make_rmax().model.reward_bounds() == (-10.0, 10.0)

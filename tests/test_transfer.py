@@ -199,6 +199,7 @@ def test_a_model_of_another_abstraction_is_refused_saying_what_differs(
     }
     (tmp_path / "e.json").write_text(json.dumps(experiment))
     out = ["--quiet", "--out", str(tmp_path / "o"), "--load-models", str(tmp_path / "m")]
+    out += ["--load-subtasks", "navigate,get,put,root"]  # named: each one must fit
     assert main(["run", str(tmp_path / "e.json"), *out]) == 2
     err = capsys.readouterr().err
     assert (
@@ -381,3 +382,62 @@ def test_given_and_transferred_navigation_jumpstart_on_classic(registry, tmp_pat
         first, total = figures[label]
         assert first.mean - first.half_width > et_first.mean + et_first.half_width, label
         assert total.mean - total.half_width > et_total.mean + et_total.half_width, label
+
+
+def test_a_whole_folder_loads_what_fits_and_says_what_it_dropped(registry, tmp_path, capsys):
+    palm = trained(registry, "taxi-classic", "palm-et", 60)
+    save_models(palm, tmp_path / "m")
+    out = ["--trials", "1", "--episodes", "3", "--quiet", "--no-plot", "--load-models"]
+    out += [str(tmp_path / "m"), "--out", str(tmp_path / "o")]
+    # the fuel root sees the tank and fails on an empty one: ET's root does not fit
+    assert main(["run", "taxi-fuel", "--agents", "palm-et-fuel", *out]) == 0
+    err = capsys.readouterr().err
+    assert (
+        f"warning: {tmp_path / 'm' / 'root'}{SUFFIX}: signature: dropped: the saved model of "
+        "root does not fit subtask 'root' of hierarchy 'taxi-fuel-expert': state feature "
+        "'fuel' (taxi.fuel) is new; failure was absent, is now 'taxi.fuel == 0'"
+    ) in err
+    assert err.count("warning:") == 1, err
+    written = json.loads((tmp_path / "o" / "experiment.json").read_text())
+    assert written["agents"][0]["load_models"] == {"folder": str((tmp_path / "m").resolve())}
+    exp = load_experiment(str(tmp_path / "o" / "experiment.json"), registry)
+    assert sorted(r.data.label for r in exp.agents[0].loaded) == sorted(
+        ["get", "put", *(f"navigate({d})" for d in "RGBY")]
+    )
+    # nothing that fits is an error, as before
+    for path in (tmp_path / "m").iterdir():
+        if path.name != f"root{SUFFIX}":
+            path.unlink()
+    out[-1] = str(tmp_path / "o2")
+    assert main(["run", "taxi-fuel", "--agents", "palm-et-fuel", *out]) == 2
+    err = capsys.readouterr().err
+    assert "error: " in err and "does not fit subtask 'root'" in err and "Traceback" not in err
+
+
+def test_loading_counts_made_with_another_m_warns(registry, tmp_path, capsys) -> None:
+    palm = trained(registry, "taxi-small", "palm-et", 10)
+    save_models(palm, tmp_path / "m")
+    data = json.loads((ROOT / "hierarchies" / "taxi-expert.json").read_text())
+    data.pop("$schema")
+    data["subtasks"]["navigate"]["learner"] = {"name": "rmax", "params": {"m": 10}}
+    (tmp_path / "h.json").write_text(json.dumps(data))
+    experiment = {
+        "name": "x",
+        "domain": "taxi",
+        "options": {"layout": "small"},
+        "agents": [{"label": "et", "hierarchy": str(tmp_path / "h.json")}],
+        "trials": 1,
+        "episodes": 1,
+    }
+    (tmp_path / "e.json").write_text(json.dumps(experiment))
+    out = ["--quiet", "--no-plot", "--out", str(tmp_path / "o"), "--load-models"]
+    assert main(["run", str(tmp_path / "e.json"), *out, str(tmp_path / "m")]) == 0
+    err = capsys.readouterr().err
+    navigations = sorted(p.name for p in (tmp_path / "m").glob("navigate*"))
+    assert navigations
+    for name in navigations:
+        assert (
+            f"warning: {tmp_path / 'm' / name}: counts.m: the counts were made with m = 5, but "
+            "this subtask's learner has m = 10: pairs with 5 to 9 samples start unknown"
+        ) in err
+    assert err.count("warning:") == len(navigations), err

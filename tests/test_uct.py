@@ -60,7 +60,7 @@ def test_protocol_and_default_settings() -> None:
     assert UCT.Settings is UCTSettings
     d = UCTSettings()
     assert (d.rollouts, d.depth, d.exploration) == (50, 40, 1.0)
-    assert (d.transpositions, d.reuse_tree) == ("state", True)
+    assert (d.transpositions, d.reuse_tree, d.backup) == ("state", True, "return")
 
 
 @pytest.mark.parametrize(
@@ -74,6 +74,7 @@ def test_protocol_and_default_settings() -> None:
         {"exploration": float("inf")},
         {"transpositions": "path"},
         {"reuse_tree": "yes"},
+        {"backup": "max"},
         {"iterations": 100},
     ],
 )
@@ -97,6 +98,33 @@ def test_picks_an_optimal_action_in_at_least_95_percent_of_taxi_navigation_state
             total += 1
     assert total == 96
     assert good >= 0.95 * total
+
+
+def test_bellman_backups_are_optimal_in_every_taxi_navigation_state() -> None:
+    # Mean returns on state nodes mix horizons and early exploration (the test above allows
+    # 5% of wrong moves); Bellman backups on the same nodes are sampled value iteration.
+    good = total = 0
+    worst = 1.0
+    for goal in "RGBY":
+        model = taxi_navigation(goal)
+        _, q_star = exact_solution(model, sorted(reachable(model, TAXI_START)))
+        planner = make(3, rollouts=50, backup="bellman")
+        for s in sorted(q_star):
+            a = planner.plan(model, s)
+            best = max(q_star[s].values())
+            good += q_star[s][a] >= best - 1e-9
+            worst = min(worst, q_star[s][a] / best)
+            assert planner.last_report.q[a] == pytest.approx(q_star[s][a], abs=1e-6)
+            total += 1
+    assert (good, total) == (96, 96)
+    assert worst >= 0.99
+
+
+def test_bellman_backups_converge_to_exact_q_values_of_a_stochastic_smdp() -> None:
+    planner = make(1, rollouts=2000, depth=5, backup="bellman")
+    assert planner.plan(two_step_smdp(), 0) == 0
+    assert planner.last_report.q[0] == pytest.approx(1.625, abs=1e-12)
+    assert planner.last_report.q[1] == pytest.approx(1.2, abs=1e-12)
 
 
 @pytest.mark.parametrize("transpositions", ["state", "state_and_depth"])

@@ -131,7 +131,14 @@ class PalmAgent:
         """A fresh, empty model of lifted subtask ``spec`` (used for loading models too)."""
         rng_planner, rng_learner = (np.random.default_rng(s) for s in self._seeds.spawn(2))
         space = AbstractSpace()
-        context = LearnerContext(space, spec.gamma, spec.rewards, rng_learner, label)
+        context = LearnerContext(
+            space,
+            spec.gamma,
+            spec.rewards,
+            rng_learner,
+            label,
+            {"has_failure": spec.failure is not None},
+        )
         learner_cls = self.registry.learner(spec.learner.name)
         planner_cls = self.registry.planner(spec.planner.name)
         learner = learner_cls(spec.learner.settings, context)

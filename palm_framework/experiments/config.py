@@ -166,6 +166,8 @@ class ResolvedAgent:
     hierarchy: Hierarchy | None  # None only for a kind that reads none (qlearning)
     hierarchy_file: Path | None  # where the hierarchy was read from
     loaded: list[ModelRecord] = field(default_factory=list)
+    #: what loading its models left out or warns of (printed as warnings by ``palm run``)
+    load_notes: list[Problem] = field(default_factory=list)
     pretrain: ResolvedPretrain | None = None
     #: a baseline's checked settings (from its params); None for a palm agent
     settings: BaseModel | None = None
@@ -450,7 +452,7 @@ def _resolve_transfers(
     load = agent.spec.load_models
     if load is not None:
         try:
-            agent.loaded = load_model_records(
+            agent.loaded, agent.load_notes = load_model_records(
                 load, hierarchy, file, json_path([*where, "load_models"]), Path(file).parent
             )
         except ProblemsError as err:
@@ -466,16 +468,52 @@ def _resolve_transfers(
 
 def load_model_records(
     load: LoadModels, hierarchy: Hierarchy, file: str, where: str, base: Path
-) -> list[ModelRecord]:
-    """The saved models ``load`` names that fit ``hierarchy``; raise ProblemsError else."""
+) -> tuple[list[ModelRecord], list[Problem]]:
+    """The saved models ``load`` names that fit ``hierarchy``, and notes on the rest.
+
+    Models named in ``load.subtasks`` must all fit (ProblemsError else).  From a whole
+    folder, the ones that do not fit are dropped, each with a note saying why, unless none
+    fits.  A note also warns of counts made with another ``m`` than the loading learner's.
+    """
     folder = Path(load.folder)
     if not folder.is_absolute() and not folder.exists():
         folder = base / folder
     records = read_model_folder(folder, load.subtasks, file, where)
     fit, problems = check_records(records, hierarchy, named=load.subtasks is not None)
-    if problems:
+    if problems and (load.subtasks is not None or not fit):
         raise ProblemsError(problems)
-    return fit
+    notes = [
+        Problem(p.file, p.path, f"dropped: {p.message}", p.text) for p in problems
+    ] + m_differences(fit, hierarchy)
+    return fit, notes
+
+
+def m_differences(records: list[ModelRecord], hierarchy: Hierarchy) -> list[Problem]:
+    """A note per record whose counts were made with another ``m`` than its learner's."""
+    notes = []
+    for record in records:
+        saved = record.data.counts.m
+        mine = getattr(hierarchy.subtasks[record.subtask].learner.settings, "m", None)
+        if isinstance(mine, int) and mine != saved:
+            effect = (
+                f"pairs with {saved} to {mine - 1} samples start unknown"
+                if mine > saved
+                else f"pairs with {mine} to {saved - 1} samples start known"
+            )
+            notes.append(
+                Problem(
+                    record.source,
+                    "counts.m",
+                    f"the counts were made with m = {saved}, but this subtask's learner has "
+                    f"m = {mine}: {effect}",
+                )
+            )
+    return notes
+
+
+def load_notes(experiment: Experiment) -> list[Problem]:
+    """What loading every agent's models dropped or warns of, each note once."""
+    return _unique([note for agent in experiment.agents for note in agent.load_notes])
 
 
 def attach_models(experiment: Experiment, load: LoadModels, file: str, where: str) -> None:
@@ -485,7 +523,9 @@ def attach_models(experiment: Experiment, load: LoadModels, file: str, where: st
         if agent.spec.kind != "palm" or agent.hierarchy is None:
             continue  # baselines keep no PALM models to start from
         try:
-            agent.loaded = load_model_records(load, agent.hierarchy, file, where, Path.cwd())
+            agent.loaded, agent.load_notes = load_model_records(
+                load, agent.hierarchy, file, where, Path.cwd()
+            )
         except ProblemsError as err:
             problems.extend(err.problems)
             continue

@@ -149,11 +149,13 @@ class E3Model:
         return learner._wander[min(learner._tries.get((state, action), 0), learner.m)]
 
     def reward_bounds(self) -> tuple[float, float]:
-        """Bounds over the pseudo-rewards, wandering's and exploring's [0, 1], shown rewards."""
+        """Bounds over the pseudo-rewards the subtask can give (its failure's only if it has
+        one), wandering's and exploring's [0, 1], and the shown rewards."""
         learner = self._learner
         solution = learner._solved()
         r = learner.rewards
-        low = min(r.failure, r.step, 0.0, solution.low)
+        failure = r.failure if learner.context.extra.get("has_failure", True) else 0.0
+        low = min(failure, r.step, 0.0, solution.low)
         high = max(r.goal, 1.0, solution.high)
         return low, high
 

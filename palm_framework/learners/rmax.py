@@ -71,6 +71,7 @@ class RMaxModel:
         "_min_seen",
         "_rows",
         "_unknown",
+        "failure_possible",
         "gamma",
         "rewards",
         "space",
@@ -78,9 +79,16 @@ class RMaxModel:
     )
 
     def __init__(
-        self, space: AbstractSpace, gamma: float, rewards: PseudoRewards, vmax: float
+        self,
+        space: AbstractSpace,
+        gamma: float,
+        rewards: PseudoRewards,
+        vmax: float,
+        failure_possible: bool = True,
     ) -> None:
         self.space = space
+        #: whether the subtask has a failure, so that its pseudo-reward can be paid at all
+        self.failure_possible = failure_possible
         self.gamma = gamma
         self.rewards = rewards
         self.vmax = vmax
@@ -142,9 +150,11 @@ class RMaxModel:
         return row
 
     def reward_bounds(self) -> tuple[float, float]:
-        """Bounds over the pseudo-rewards, ``vmax`` and every reward the model carries."""
+        """Bounds over the pseudo-rewards the subtask can give (its failure's only if it has
+        one), ``vmax`` and every reward the model carries."""
         r = self.rewards
-        low = min(r.failure, r.step, 0.0, self._min_seen)
+        failure = r.failure if self.failure_possible else 0.0
+        low = min(failure, r.step, 0.0, self._min_seen)
         high = max(self.vmax, r.goal, self._max_seen)
         return low, high
 
@@ -177,7 +187,13 @@ class RMax:
         self.context = context
         self.m = settings.m
         vmax = context.rewards.goal if settings.vmax is None else settings.vmax
-        self._model = RMaxModel(context.space, context.gamma, context.rewards, vmax)
+        self._model = RMaxModel(
+            context.space,
+            context.gamma,
+            context.rewards,
+            vmax,
+            bool(context.extra.get("has_failure", True)),
+        )
         self._tries: dict[Pair, int] = {}
         self._tally: dict[Pair, Tally] = {}
 

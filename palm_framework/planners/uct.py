@@ -16,6 +16,17 @@ driving around) this learns far faster than a tree, at the price of mixing horiz
 depth-limited problem UCT's analysis speaks of; transpositions are still shared soundly.
 Statistics live in flat lists indexed by node and pair rather than in node objects.
 
+**Backups.**  With ``backup="return"`` (the default) a pair's value is the mean of the
+simulated returns that passed it: classic UCT.  On a state node those returns start at
+different depths and include the early, exploring simulations, so its mean is a mix of
+horizons and policies and need not converge to the pair's value (on Taxi navigation about 94%
+of decisions were optimal whatever the rollouts).  With ``backup="bellman"`` a pair's value is
+recomputed on the way back up from the model's own outcome probabilities and the current
+values of its successors, ``sum p (r + gamma**k max_a' Q(s', a'))``: a sampled, asynchronous
+value iteration over the states the simulations reach.  It has no horizon to mix: once the
+search has reached every state the optimal policy passes, its values are the model's exact
+ones, and its decisions are optimal.
+
 **What is cached.**  Statistics are valid while the model's version is unchanged, so with
 ``reuse_tree`` they persist across decisions and every decision adds ``rollouts`` more
 simulations to them (a state decided again and again under a settled model keeps improving).
@@ -83,6 +94,14 @@ class UCTSettings(BaseModel):
         True,
         description="Keep the search statistics across decisions while the model is unchanged.",
     )
+    backup: Literal["return", "bellman"] = Field(
+        "return",
+        description=(
+            "A pair's value: the mean of the simulated returns through it (classic UCT), or "
+            "its Bellman backup from the model's outcomes and its successors' values "
+            "(consistent on any node keys)."
+        ),
+    )
 
 
 @dataclass(slots=True)
@@ -98,7 +117,7 @@ class SearchReport:
 class _Sampler:
     """One pair's outcomes as a sampler: cumulative probabilities (None if only one)."""
 
-    __slots__ = ("action", "cum", "nexts", "steps")
+    __slots__ = ("action", "cum", "nexts", "probs", "steps")
 
     def __init__(self, action: int, outcomes: Sequence[Outcome], gamma: float) -> None:
         self.action = action
@@ -116,6 +135,7 @@ class _Sampler:
             raise ValueError(f"action {action}: outcome probabilities sum to {total}")
         # Normalised so that a draw in [0, 1) always lands on an outcome.
         self.cum = None if len(probs) == 1 else [c / total for c in accumulate(probs)]
+        self.probs = [p / total for p in probs]
 
 
 class _Row:
@@ -145,6 +165,7 @@ class _Entry:
         "node_of",
         "node_size",
         "node_tried",
+        "node_v",
         "old_rows",
         "pair_isq",
         "pair_mean",
@@ -172,6 +193,7 @@ class _Entry:
         self.node_tried: list[int] = []  # pairs tried so far (they are tried in order)
         self.node_base: list[int] = []  # first pair
         self.node_size: list[int] = []  # number of pairs
+        self.node_v: list[float] = []  # best value of its tried pairs (bellman backups)
         self.pair_n: list[int] = []  # visits
         self.pair_w: list[float] = []  # summed return
         self.pair_mean: list[float] = []  # pair_w / pair_n as of the last backup
@@ -285,6 +307,7 @@ class UCT:
         entry.node_of[key] = node
         entry.node_n.append(0)
         entry.node_tried.append(0)
+        entry.node_v.append(0.0)
         entry.node_base.append(len(entry.pair_n))
         samplers = row.samplers  # type: ignore[union-attr]
         entry.node_size.append(len(samplers))
@@ -319,7 +342,9 @@ class UCT:
             entry.pair_sampler,
         )
         log, sqrt = math.log, math.sqrt
+        bellman = self.settings.backup == "bellman"
         path: list[int] = []  # pairs taken
+        nodes: list[int] = []  # their nodes (bellman backups)
         steps: list[tuple[float, float]] = []  # their (reward, discount)
         draws, at = self._draws, self._next_draw
         for _ in range(count):
@@ -363,9 +388,17 @@ class UCT:
                     if o >= len(cum):
                         o = len(cum) - 1
                 path.append(j)
+                if bellman:
+                    nodes.append(node)
                 steps.append(sampler.steps[o])
                 s = sampler.nexts[o]
                 d -= 1
+            if bellman:
+                self._bellman_backup(entry, path, nodes, depth - len(path) + 1)
+                path.clear()
+                nodes.clear()
+                steps.clear()
+                continue
             ret = 0.0
             for i in range(len(path) - 1, -1, -1):
                 reward, discount = steps[i]
@@ -377,6 +410,40 @@ class UCT:
             path.clear()
             steps.clear()
         self._next_draw = at
+
+    def _bellman_backup(
+        self, entry: _Entry, path: list[int], nodes: list[int], last_depth: int
+    ) -> None:
+        """Back up each pair of ``path`` (last first) from its outcomes' current values.
+
+        A successor's value is the best value among its node's tried pairs; an absorbing,
+        imagined or not yet expanded successor is worth 0 beyond its transition's reward.
+        State nodes have no horizon, so where a simulation stopped at its depth limit does
+        not matter; depth nodes are the depth-limited problem, 0 once no decision is left
+        (``last_depth`` is the decisions left at the path's last pair).
+        """
+        by_state = self.settings.transpositions == "state"
+        stride = self.settings.depth + 1
+        node_of, node_base, node_tried = entry.node_of, entry.node_base, entry.node_tried
+        node_v, pair_mean, pair_sampler = entry.node_v, entry.pair_mean, entry.pair_sampler
+        d = last_depth
+        for i in range(len(path) - 1, -1, -1):
+            j = path[i]
+            sampler = pair_sampler[j]
+            q = 0.0
+            for p, nxt, (reward, discount) in zip(
+                sampler.probs, sampler.nexts, sampler.steps, strict=True
+            ):
+                if nxt >= 0 and (by_state or d > 1):
+                    node = node_of.get(nxt if by_state else nxt * stride + d - 1)
+                    if node is not None and node >= 0:
+                        reward += discount * node_v[node]
+                q += p * reward
+            pair_mean[j] = q
+            node = nodes[i]
+            base = node_base[node]
+            node_v[node] = max(pair_mean[base : base + node_tried[node]])
+            d += 1
 
 
 @hookimpl
