@@ -100,7 +100,9 @@ def _parser() -> argparse.ArgumentParser:
     )
     run.set_defaults(handler=_cmd_run_many)
 
-    validate = sub.add_parser("validate", help="check hierarchy or experiment files")
+    validate = sub.add_parser(
+        "validate", help="check hierarchy, experiment or demonstrations (*.jsonl) files"
+    )
     validate.add_argument("files", nargs="+")
     validate.set_defaults(handler=_cmd_validate)
 
@@ -136,6 +138,41 @@ def _parser() -> argparse.ArgumentParser:
     optimum.add_argument("experiment", nargs="?", default=DEFAULT_EXPERIMENT)
     optimum.add_argument("--trial", type=int, default=0, help="whose task (default 0)")
     optimum.set_defaults(handler=_cmd_optimum)
+
+    demos = sub.add_parser(
+        "demos", help="record demonstrations (JSON Lines) to learn a hierarchy from"
+    )
+    demos.add_argument("experiment", help="experiment file or preset: its domain and options")
+    demos.add_argument("--episodes", type=int, default=20, help="how many (default 20)")
+    demos.add_argument("--seed", type=int, default=0, help="seed of tasks, starts and episodes")
+    demos.add_argument("--out", type=Path, required=True, metavar="FILE", help="the file written")
+    demos.add_argument(
+        "--source",
+        choices=["optimal", "agent"],
+        default="optimal",
+        help="optimal: the exact optimal flat policy; agent: a trained agent (default optimal)",
+    )
+    demos.add_argument("--agent", metavar="LABEL", help="with --source agent (default first palm)")
+    demos.add_argument(
+        "--train-episodes",
+        type=int,
+        metavar="N",
+        help="with --source agent: episodes of training first (default the experiment's)",
+    )
+    demos.add_argument(
+        "--starts",
+        choices=["task", "reachable"],
+        default="task",
+        help="task: each task's own start; reachable: a random state reachable from it",
+    )
+    demos.add_argument(
+        "--option",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="a domain option (JSON value) over the experiment's, e.g. --option passengers=2",
+    )
+    demos.set_defaults(handler=_cmd_demos)
 
     plot = sub.add_parser("plot", help="draw a run's learning curves; write its summary table")
     plot.add_argument("folder", type=Path, metavar="DIR", help="a folder palm run wrote")
@@ -432,6 +469,7 @@ def _write_results(folder: Path, plot: bool) -> list[str]:
 
 
 def _cmd_validate(args: argparse.Namespace) -> int:
+    from palm_framework.discovery.demos import is_demonstrations_file, read_demonstrations
     from palm_framework.experiments.config import check_experiment
     from palm_framework.hierarchy.loader import check_hierarchy, read_json
 
@@ -439,6 +477,12 @@ def _cmd_validate(args: argparse.Namespace) -> int:
     failed = False
     for name in args.files:
         try:
+            if is_demonstrations_file(name):
+                found = read_demonstrations(name, registry=registry)
+                wins = len(found.successful())
+                total = len(found.demonstrations)
+                print(f"ok: {name} (demonstrations: {total} of {found.domain}, {wins} successful)")
+                continue
             data = read_json(Path(name))
             if isinstance(data, dict) and "agents" in data:
                 check_experiment(data, name, registry)
@@ -487,12 +531,8 @@ def _cmd_presets(args: argparse.Namespace) -> int:
     return 0
 
 
-def _task_from_options(domain: Any, options: list[str], seed: int) -> Any:
-    import numpy as np
-    from pydantic import ValidationError
-
-    from palm_framework.errors import problems_from_validation
-
+def _option_values(options: list[str]) -> dict[str, Any]:
+    """``--option KEY=VALUE`` items as a dict; a VALUE that is not JSON is a string."""
     values: dict[str, Any] = {}
     for item in options:
         key, sep, raw = item.partition("=")
@@ -502,6 +542,16 @@ def _task_from_options(domain: Any, options: list[str], seed: int) -> Any:
             values[key] = json.loads(raw)
         except json.JSONDecodeError:
             values[key] = raw
+    return values
+
+
+def _task_from_options(domain: Any, options: list[str], seed: int) -> Any:
+    import numpy as np
+    from pydantic import ValidationError
+
+    from palm_framework.errors import problems_from_validation
+
+    values = _option_values(options)
     try:
         parsed = domain.Options.model_validate(values)
     except ValidationError as err:
@@ -588,6 +638,26 @@ def _cmd_summary(args: argparse.Namespace) -> int:
     csv_path, md_path = write_summary(run, table)
     print(format_markdown(run.name, table), end="")
     print(f"\nsummary: {md_path} (and {csv_path.name})")
+    return 0
+
+
+def _cmd_demos(args: argparse.Namespace) -> int:
+    from palm_framework.discovery.recording import demos_command
+
+    print(
+        demos_command(
+            args.experiment,
+            _registry(args),
+            episodes=args.episodes,
+            seed=args.seed,
+            out=args.out,
+            source=args.source,
+            agent=args.agent,
+            starts=args.starts,
+            options=_option_values(args.option),
+            train_episodes=args.train_episodes,
+        )
+    )
     return 0
 
 

@@ -79,7 +79,9 @@ def test_shipped_hierarchies_point_at_the_published_schema() -> None:
 
 
 # Paths of hierarchy and example files as the docs write them.
-_FILE = re.compile(r"(?<![\w/.-])((?:\.\./)?(?:docs/)?(?:hierarchies|examples)/[\w./-]+\.json)")
+_FILE = re.compile(
+    r"(?<![\w/.-])((?:\.\./)?(?:docs/)?(?:hierarchies|examples)/[\w./-]+\.jsonl?)(?!\w)"
+)
 
 
 def _referenced_files() -> list[tuple[str, str]]:

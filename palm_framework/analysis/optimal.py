@@ -356,9 +356,29 @@ def flat_optimum(task: Task, ground: GroundModel | None = None) -> float:
     ground = ground or GroundModel(task)
     if ground.terminal[0]:
         return 0.0
-    live = np.flatnonzero(~ground.terminal)
+    return float(flat_values(ground)[0])
+
+
+def flat_values(ground: GroundModel, goals: np.ndarray | None = None) -> np.ndarray:
+    """Per reachable ground state, the least expected number of steps to a goal state.
+
+    ``goals`` (a mask over ``ground.states``, default every terminal state) says which
+    terminal states end the episode well; the others (a failure, such as an empty tank)
+    are dead ends worth ``inf``, so a policy greedy in these values never heads for them.
+    Goals are worth 0, and ``inf`` marks a state from which no policy surely reaches one.
+    """
+    goals = ground.terminal if goals is None else goals & ground.terminal
+    out = np.where(goals, 0.0, np.inf)
+    # States with no path to a goal are dead ends too; leaving them out keeps value
+    # iteration from counting their endless loops one step a sweep.
+    hopeful = _can_reach(ground, goals) & ~ground.terminal
+    live = np.flatnonzero(hopeful)
+    if len(live) == 0:
+        return out
+    dead = np.flatnonzero(~hopeful & ~goals)
     local = np.full(len(ground), -1, dtype=np.int64)
     local[live] = np.arange(len(live))
+    local[dead] = len(live) + np.arange(len(dead))  # no choices there: value -inf
     pair_state, o_pair, o_next, o_weight = [], [], [], []
     for p, i in enumerate(live.tolist()):
         for action in ground.actions[i]:
@@ -370,7 +390,7 @@ def flat_optimum(task: Task, ground: GroundModel | None = None) -> float:
             o_weight.append(prob[keep])
             pair_state.append(p)
     problem = _Problem(
-        len(live),
+        len(live) + len(dead),
         np.array(pair_state, dtype=np.int64),
         -np.ones(len(pair_state)),
         np.concatenate(o_pair),
@@ -378,8 +398,27 @@ def flat_optimum(task: Task, ground: GroundModel | None = None) -> float:
         np.concatenate(o_weight),
         stuck=-np.inf,
     )
-    v, _, _ = _solve(problem)
-    return float(-v[0])
+    with np.errstate(invalid="ignore"):  # -inf minus -inf, where both are dead ends
+        v, _, _ = _solve(problem)
+    out[live] = -v[: len(live)]
+    return out
+
+
+def _can_reach(ground: GroundModel, goals: np.ndarray) -> np.ndarray:
+    """Mask of the ground states from which some path leads to a goal state."""
+    before: list[list[int]] = [[] for _ in range(len(ground))]
+    for i in np.flatnonzero(~ground.terminal).tolist():
+        for action in ground.actions[i]:
+            for j in ground.row(i, action)[0].tolist():
+                before[j].append(i)
+    reach = goals.copy()
+    todo = np.flatnonzero(goals).tolist()
+    while todo:
+        for i in before[todo.pop()]:
+            if not reach[i]:
+                reach[i] = True
+                todo.append(i)
+    return reach
 
 
 # --------------------------------------------------------------------------- hierarchy
