@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
 import time
 from collections.abc import Sequence
@@ -79,7 +80,8 @@ def _parser() -> argparse.ArgumentParser:
     run.add_argument(
         "--no-report",
         action="store_true",
-        help="do not write report.html at the end (which replays trial 0 for its episodes)",
+        help="do not write report.html at the end (which replays trial 0 for its episodes; "
+        "the environment variable PALM_REPORT=0 does the same)",
     )
     run.add_argument(
         "--save-models",
@@ -362,7 +364,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
     print(f"episodes: {path}")
     for line in _write_results(out, plot=not args.no_plot):
         print(line)
-    if not args.no_report:
+    if not args.no_report and os.environ.get("PALM_REPORT", "1") != "0":
         from palm_framework.pictures.report import write_report
 
         print(f"report: {write_report([out], out / 'report.html', registry)}")
