@@ -1,0 +1,629 @@
+"""Phase 1 across demonstrations (HierGen): merge segments into lifted subtasks.
+
+Segments of all demonstrations are grouped by what their goals constrain: the same attributes
+of the same roles (``in_taxi`` of some passenger, ``x`` and ``y`` of the taxi).  A leaf group
+whose variables are a subset of another leaf group's, over the same primitives, joins it (a
+drive that only had to change x is still a drive to (x, y)); a one-step piece joins the group
+its goal and action fit (a pickup where the taxi already stood on the passenger is a ``get``).
+
+Each group becomes a task-graph node.  Objects in its goal become object parameters; goal
+values that differ between segments become value parameters (``taxi.x == x``).  Each call of
+a child binds the child's parameters from the caller's scope, with the expression that
+matches the value in the most calls (``x = p.x`` inside ``get(p)``, ``x = p.goal.x`` at the
+root, looping over passengers); a loop's ``when`` keeps the looped object's boolean attributes
+that held at every call.  Relevant variables close the goal's variables under the action
+models: whatever the steps inside a segment check for their effect on a relevant variable.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+from palm_framework.discovery.action_models import ActionModels, ground_changes, ground_parents
+from palm_framework.discovery.cat import Trajectory
+from palm_framework.discovery.decompose import Segment
+from palm_framework.discovery.goals import Classifier, Static, loop_variable
+from palm_framework.discovery.task_graph import Call, Node, TaskGraph
+from palm_framework.discovery.variables import GroundVar, Vocabulary, static_value, value
+from palm_framework.hierarchy.loader import primitive_parameters
+from palm_framework.state import State
+
+Role = tuple[str, int | None]
+"""``(class, n)``: the n-th object of a class in a goal; ``(class, None)`` a singleton."""
+
+
+@dataclass
+class Episode:
+    """One demonstration as Phase 1 reads it."""
+
+    index: int
+    traj: Trajectory
+    static: Static
+    root: Segment
+
+
+@dataclass
+class Instance:
+    """A segment with the roles its goal gives to objects."""
+
+    episode: Episode
+    segment: Segment
+    roles: dict[Role, str]  # role -> object
+
+    @property
+    def state_at_call(self) -> State:
+        return self.episode.traj.states[self.segment.start]
+
+
+@dataclass
+class Group:
+    """Segments that are one lifted subtask."""
+
+    signature: frozenset[tuple[Role, str]]
+    leaf: bool
+    instances: list[Instance] = field(default_factory=list)
+    name: str = ""
+    params: dict[str, str] = field(default_factory=dict)
+    #: role -> parameter name, and goal attribute -> value parameter name
+    role_params: dict[Role, str] = field(default_factory=dict)
+    value_params: dict[tuple[Role, str], str] = field(default_factory=dict)
+    goal: str = ""
+
+    def schemas(self) -> set[str]:
+        """The primitives its segments call directly."""
+        out: set[str] = set()
+        for inst in self.instances:
+            for child in inst.segment.children:
+                if child.primitive and not child.piece:
+                    out.add(inst.episode.traj.actions[child.start].name)
+        return out
+
+
+def roles_of(goal: Mapping[GroundVar, Any], state: State, vocab: Vocabulary) -> dict[Role, str]:
+    """Roles of the objects a goal speaks of, numbered per class in goal order."""
+    roles: dict[Role, str] = {}
+    counts: dict[str, int] = {}
+    for obj, _ in sorted(goal):
+        cls = state.layout.object_class[obj]
+        if cls in vocab.singletons:
+            roles.setdefault((cls, None), obj)
+        elif obj not in roles.values():
+            roles[(cls, counts.get(cls, 0))] = obj
+            counts[cls] = counts.get(cls, 0) + 1
+    return roles
+
+
+def _signature(
+    goal: Mapping[GroundVar, Any], roles: Mapping[Role, str]
+) -> frozenset[tuple[Role, str]]:
+    by_object = {obj: role for role, obj in roles.items()}
+    return frozenset((by_object[obj], attr) for obj, attr in goal)
+
+
+class Lifter:
+    """Builds the task graph from decomposed demonstrations."""
+
+    def __init__(
+        self,
+        episodes: Sequence[Episode],
+        vocab: Vocabulary,
+        models: ActionModels,
+        root_goal: Classifier | None,
+        name: str,
+        gamma: float,
+    ) -> None:
+        self.episodes = episodes
+        self.vocab = vocab
+        self.models = models
+        self.root_goal = root_goal
+        self.name = name
+        self.gamma = gamma
+        self.groups: list[Group] = []
+        self.group_of: dict[int, Group] = {}  # id(segment) -> group
+        self._constant_attrs = self._attributes_constant_everywhere()
+
+    # ----------------------------------------------------------------- grouping
+
+    def build(self) -> TaskGraph:
+        self._group_segments()
+        self._absorb_subsets()
+        self._wrap_pieces()
+        self._name_groups()
+        nodes: dict[str, Node] = {"root": self._root_node()}
+        for group in self.groups:
+            nodes[group.name] = self._node(group)
+        description = f"Learned from {len(self.episodes)} demonstrations (Phase 1, HierGen-style)."
+        return TaskGraph(self.name, self.vocab.domain.name, "root", nodes, self.gamma, description)
+
+    def _composites(self) -> list[tuple[Episode, Segment]]:
+        out = []
+        for ep in self.episodes:
+            stack = list(ep.root.children)
+            while stack:
+                seg = stack.pop(0)
+                if not seg.primitive:
+                    out.append((ep, seg))
+                    stack.extend(seg.children)
+        return out
+
+    def _group_segments(self) -> None:
+        by_key: dict[tuple[bool, frozenset[tuple[Role, str]]], Group] = {}
+        for ep, seg in self._composites():
+            state = ep.traj.states[seg.start]
+            roles = roles_of(seg.goal, state, self.vocab)
+            key = (seg.leaf, _signature(seg.goal, roles))
+            group = by_key.get(key)
+            if group is None:
+                group = by_key[key] = Group(key[1], seg.leaf)
+                self.groups.append(group)
+            group.instances.append(Instance(ep, seg, roles))
+            self.group_of[id(seg)] = group
+
+    def _absorb_subsets(self) -> None:
+        """A leaf group whose goal variables are a strict subset of a bigger leaf group's,
+        over primitives that group also uses, is that group."""
+        for small in sorted(self.groups, key=lambda g: len(g.signature)):
+            if not small.leaf:
+                continue
+            hosts = [
+                g
+                for g in self.groups
+                if g is not small
+                and g.leaf
+                and small.signature < g.signature
+                and small.schemas() <= g.schemas()
+            ]
+            if not hosts:
+                continue
+            host = max(hosts, key=lambda g: (len(g.instances), len(g.signature)))
+            for inst in small.instances:
+                self._join(host, inst.episode, inst.segment)
+            self.groups.remove(small)
+
+    def _join(self, host: Group, ep: Episode, seg: Segment) -> None:
+        """Make ``seg`` an instance of ``host``: its goal widened to ``host``'s variables,
+        read at its end."""
+        state = ep.traj.states[seg.start]
+        roles = roles_of(seg.goal, state, self.vocab)
+        for role, _ in host.signature:
+            if role not in roles and role[1] is None:
+                roles[role] = state.layout.objects[role[0]][0]
+        end = ep.traj.states[seg.end]
+        for role, attr in host.signature:
+            obj = roles.get(role)
+            if obj is not None:
+                seg.goal[(obj, attr)] = value(end, (obj, attr))
+        host.instances.append(Instance(ep, seg, roles))
+        self.group_of[id(seg)] = host
+
+    def _wrap_pieces(self) -> None:
+        """One-step pieces become calls of the group their goal and action fit."""
+        for ep in self.episodes:
+            stack = [ep.root]
+            while stack:
+                seg = stack.pop()
+                for child in seg.children:
+                    if child.primitive and child.piece:
+                        host = self._host_for_piece(ep, child)
+                        if host is not None:
+                            child.children = []  # stays a one-step segment
+                            self._join(host, ep, child)
+                    elif not child.primitive:
+                        stack.append(child)
+
+    def _host_for_piece(self, ep: Episode, seg: Segment) -> Group | None:
+        state = ep.traj.states[seg.start]
+        roles = roles_of(seg.goal, state, self.vocab)
+        signature = _signature(seg.goal, roles)
+        schema = ep.traj.actions[seg.start].name
+        fits = [
+            g
+            for g in self.groups
+            if (signature == g.signature or (g.leaf and signature < g.signature))
+            and (schema in g.schemas() or self._calls_primitive(g, schema))
+        ]
+        return max(fits, key=lambda g: len(g.instances)) if fits else None
+
+    def _calls_primitive(self, group: Group, schema: str) -> bool:
+        return any(
+            c.primitive and inst.episode.traj.actions[c.start].name == schema
+            for inst in group.instances
+            for c in inst.segment.children
+        )
+
+    # ----------------------------------------------------------------- nodes
+
+    def _name_groups(self) -> None:
+        taken = {"root"}
+        for group in self.groups:
+            parts: list[str] = []
+            for (cls, _), attr in sorted(group.signature, key=lambda x: (x[0][0], x[1])):
+                if cls not in parts:
+                    parts.append(cls)
+                parts.append(attr)
+            base = "_".join(["reach", *parts])
+            name, n = base, 1
+            while name in taken:
+                n += 1
+                name = f"{base}_{n}"
+            taken.add(name)
+            group.name = name
+            self._lift_goal(group)
+
+    def _lift_goal(self, group: Group) -> None:
+        """Object roles become parameters, varying goal values value parameters."""
+        taken: set[str] = set()
+        for role in sorted({r for r, _ in group.signature if r[1] is not None}, key=str):
+            pname = loop_variable(role[0], taken)
+            taken.add(pname)
+            group.role_params[role] = pname
+            group.params[pname] = role[0]
+        literals = []
+        attrs = [a for _, a in group.signature]
+        for role, attr in sorted(group.signature, key=lambda x: (str(x[0]), x[1])):
+            subject = group.role_params.get(role, role[0])
+            values = {
+                repr(inst.segment.goal.get((inst.roles[role], attr)))
+                for inst in group.instances
+                if role in inst.roles
+            }
+            samples = [
+                inst.segment.goal[(inst.roles[role], attr)]
+                for inst in group.instances
+                if role in inst.roles and (inst.roles[role], attr) in inst.segment.goal
+            ]
+            if len(values) == 1 and samples:
+                literals.append(_literal(f"{subject}.{attr}", samples[0]))
+                continue
+            pname = attr if attrs.count(attr) == 1 and attr not in taken else f"{subject}_{attr}"
+            taken.add(pname)
+            group.value_params[(role, attr)] = pname
+            group.params[pname] = self._value_type(role[0], attr)
+            literals.append(f"{subject}.{attr} == {pname}")
+        group.goal = " and ".join(literals)
+
+    def _value_type(self, cls: str, attr: str) -> str:
+        kind = self.vocab.attribute_type(cls, attr)
+        known = kind in ("int", "bool", "str") or kind in self.vocab.domain.classes
+        return kind if known else "str"
+
+    def _root_node(self) -> Node:
+        instances = [Instance(ep, ep.root, {}) for ep in self.episodes if not ep.root.primitive]
+        goal = self.root_goal.expression if self.root_goal else None
+        relevant = self._relevant([(inst, self._root_goal_vars(inst)) for inst in instances], {})
+        children = self._calls(instances, {}, {})
+        if not children:
+            children = self._primitive_only_root()
+        description = "The task: its goal learned as a classifier of the final states."
+        return Node("root", {}, goal, None, relevant, children, description)
+
+    def _primitive_only_root(self) -> list[Call]:
+        """Every demonstration was one step: the root calls those primitives directly."""
+        out = []
+        for ep in self.episodes:
+            action = ep.traj.actions[0]
+            if action.name not in [c.task for c in out]:
+                out.append(Call(action.name))
+        return out
+
+    def _root_goal_vars(self, inst: Instance) -> set[GroundVar]:
+        final = inst.episode.traj.states[-1]
+        if self.root_goal is not None:
+            return self.root_goal.variables(final)
+        return set(inst.segment.goal)
+
+    def _node(self, group: Group) -> Node:
+        relevant = self._relevant(
+            [(inst, set(inst.segment.goal)) for inst in group.instances], group.role_params
+        )
+        calls = self._calls(group.instances, group.role_params, group.value_params)
+        segments = len(group.instances)
+        demos = len({inst.episode.index for inst in group.instances})
+        description = f"Learned from {segments} segments of {demos} demonstrations."
+        return Node(group.name, group.params, group.goal, None, relevant, calls, description)
+
+    # ----------------------------------------------------------------- relevance
+
+    def _relevant(
+        self, instances: Sequence[tuple[Instance, set[GroundVar]]], role_params: Mapping[Role, str]
+    ) -> list[str]:
+        """The goal's variables closed under what the segments' steps check, lifted."""
+        lifted: dict[str, None] = {}
+        class_wide: dict[str, list[str]] = {}
+        for inst, goal_vars in instances:
+            traj, seg = inst.episode.traj, inst.segment
+            relevant = set(goal_vars)
+            changed = True
+            while changed:
+                changed = False
+                for t in range(seg.start, seg.end):
+                    action, state = traj.actions[t], traj.states[t]
+                    for effect in set(ground_changes(self.models, action, state)) & relevant:
+                        new = set(ground_parents(self.models, action, effect, state)) - relevant
+                        if new:
+                            relevant |= new
+                            changed = True
+            by_object = {obj: role for role, obj in inst.roles.items()}
+            layout = traj.states[0].layout
+            for obj, attr in sorted(relevant, key=lambda v: layout.index(*v)):
+                cls = layout.object_class[obj]
+                if obj in by_object and by_object[obj] in role_params:
+                    lifted.setdefault(f"{role_params[by_object[obj]]}.{attr}", None)
+                elif cls in self.vocab.singletons:
+                    lifted.setdefault(f"{cls}.{attr}", None)
+                elif attr not in class_wide.setdefault(cls, []):
+                    class_wide[cls].append(attr)
+        out = list(lifted)
+        for cls, attrs in class_wide.items():
+            var = loop_variable(cls, role_params.values())
+            fields = ", ".join(f"{var}.{a}" for a in attrs)
+            out.append(
+                f"[({fields},) for {var} in {cls}]"
+                if len(attrs) == 1
+                else f"[({fields}) for {var} in {cls}]"
+            )
+        return out
+
+    # ----------------------------------------------------------------- calls
+
+    def _calls(
+        self,
+        parents: Sequence[Instance],
+        role_params: Mapping[Role, str],
+        value_params: Mapping[tuple[Role, str], str],
+    ) -> list[Call]:
+        """One call per distinct child, its bindings found over every parent instance."""
+        records: dict[str, list[tuple[Instance, Segment]]] = {}
+        for inst in parents:
+            for child in inst.segment.children:
+                key = self._child_key(inst.episode, child)
+                records.setdefault(key, []).append((inst, child))
+        return [self._call(key, recs, role_params, value_params) for key, recs in records.items()]
+
+    def _child_key(self, ep: Episode, child: Segment) -> str:
+        group = self.group_of.get(id(child))
+        if group is not None:
+            return group.name
+        return ep.traj.actions[child.start].name
+
+    def _call(
+        self,
+        key: str,
+        records: Sequence[tuple[Instance, Segment]],
+        role_params: Mapping[Role, str],
+        value_params: Mapping[tuple[Role, str], str],
+    ) -> Call:
+        group = next((g for g in self.groups if g.name == key), None)
+        scope = _Scope(self, role_params, value_params, records)
+        call = Call(key)
+        if group is None:  # a primitive: its arguments are objects
+            spec = self.vocab.domain.primitives[key]
+            names = list(primitive_parameters(tuple(spec.params)))
+            for i, pname in enumerate(names):
+                objects = [
+                    str(inst.episode.traj.actions[child.start].args[i]) for inst, child in records
+                ]
+                call.args[pname] = scope.bind_object(spec.params[i], objects)
+        else:
+            for role, pname in group.role_params.items():
+                objects = [self._role_object(group, child, role) for _, child in records]
+                call.args[pname] = scope.bind_object(role[0], objects)
+            for (role, attr), pname in group.value_params.items():
+                values = [
+                    child.goal.get((self._role_object(group, child, role), attr))
+                    for _, child in records
+                ]
+                call.args[pname] = scope.bind_value(values, self._value_type(role[0], attr))
+        call.loops = scope.loops
+        call.when = scope.when()
+        return call
+
+    def _role_object(self, group: Group, child: Segment, role: Role) -> str:
+        for inst in group.instances:
+            if inst.segment is child:
+                return inst.roles[role]
+        raise KeyError(role)
+
+    def _attributes_constant_everywhere(self) -> set[tuple[str, str]]:
+        """``(class, attr)`` whose value never varies in any demonstrated state."""
+        seen: dict[tuple[str, str], set[Any]] = {}
+        for ep in self.episodes:
+            for state in ep.traj.states:
+                layout = state.layout
+                for cls, names in layout.objects.items():
+                    for attr in layout.attributes[cls]:
+                        bucket = seen.setdefault((cls, attr), set())
+                        bucket.update(repr(state.get(n, attr)) for n in names)
+        return {k for k, v in seen.items() if len(v) <= 1}
+
+
+def _literal(subject: str, constant: Any) -> str:
+    if constant is True:
+        return subject
+    if constant is False:
+        return f"not {subject}"
+    return f"{subject} == {constant!r}"
+
+
+class _Scope:
+    """The caller's scope over every record of one call: finds bindings that match."""
+
+    def __init__(
+        self,
+        lifter: Lifter,
+        role_params: Mapping[Role, str],
+        value_params: Mapping[tuple[Role, str], str],
+        records: Sequence[tuple[Instance, Segment]],
+    ) -> None:
+        self.lifter = lifter
+        self.role_params = role_params
+        self.value_params = value_params
+        self.records = records
+        self.loops: dict[str, str] = {}
+        #: loop variable -> the object it stood for in each record
+        self.loop_objects: dict[str, list[str | None]] = {}
+
+    def _state(self, i: int) -> State:
+        inst, child = self.records[i]
+        return inst.episode.traj.states[child.start]
+
+    def _static(self, i: int) -> Static:
+        return self.records[i][0].episode.static
+
+    def bind_object(self, cls: str, objects: Sequence[str]) -> str:
+        for role, pname in self.role_params.items():
+            if role[0] == cls and all(
+                inst.roles.get(role) == obj
+                for (inst, _), obj in zip(self.records, objects, strict=True)
+            ):
+                return pname
+        if cls in self.lifter.vocab.singletons:
+            return cls
+        var = self._loop(cls)
+        previous = self.loop_objects[var]
+        self.loop_objects[var] = [
+            p if p is not None else o for p, o in zip(previous, objects, strict=True)
+        ]
+        return var
+
+    def _loop(self, cls: str) -> str:
+        for var, c in self.loops.items():
+            if c == cls:
+                return var
+        var = loop_variable(
+            cls, [*self.role_params.values(), *self.value_params.values(), *self.loops]
+        )
+        self.loops[var] = cls
+        self.loop_objects[var] = [None] * len(self.records)
+        return var
+
+    def bind_value(self, values: Sequence[Any], kind: str) -> str:
+        """The candidate expression equal to the value in the most records."""
+        best: tuple[int, int, str, str | None, list[str | None]] | None = None
+        for rank, (text, loop_cls, per_record) in enumerate(self._candidates(values)):
+            score = sum(per_record[i] is not None for i in range(len(values)))
+            key = (score, -rank)
+            if best is None or key > best[:2]:
+                best = (score, -rank, text, loop_cls, per_record)
+        assert best is not None
+        _, _, text, loop_cls, per_record = best
+        if loop_cls is not None:
+            var = self._loop(loop_cls)
+            previous = self.loop_objects[var]
+            self.loop_objects[var] = [
+                p if p is not None else o for p, o in zip(previous, per_record, strict=True)
+            ]
+            text = text.replace("{var}", var)
+        return text
+
+    def _candidates(self, values: Sequence[Any]):
+        """``(text, loop class or None, per-record match)``; a match is the object the loop
+        variable stood for (or ``""`` without a loop), None where the candidate misses."""
+        n = len(values)
+        vocab = self.lifter.vocab
+        for (role, attr), pname in self.value_params.items():
+            yield (
+                pname,
+                None,
+                [
+                    "" if inst.segment.goal.get((inst.roles.get(role), attr)) == values[i] else None
+                    for i, (inst, _) in enumerate(self.records)
+                ],
+            )
+        for role, pname in self.role_params.items():
+            for path in self._paths(role[0]):
+                yield (
+                    f"{pname}.{'.'.join(path)}",
+                    None,
+                    [
+                        ""
+                        if self._follow(i, self.records[i][0].roles.get(role), path) == values[i]
+                        else None
+                        for i in range(n)
+                    ],
+                )
+        layout = self._state(0).layout
+        for var, cls in list(self.loops.items()):
+            for path in self._paths(cls):
+                yield (
+                    f"{var}.{'.'.join(path)}",
+                    None,
+                    [
+                        ""
+                        if self._follow(i, self.loop_objects[var][i], path) == values[i]
+                        else None
+                        for i in range(n)
+                    ],
+                )
+        for cls in layout.objects:
+            if cls in vocab.singletons or cls in self.loops.values():
+                continue
+            for path in self._paths(cls):
+                per: list[str | None] = []
+                for i in range(n):
+                    names = self._state(i).layout.objects.get(cls, ())
+                    found = [o for o in names if self._follow(i, o, path) == values[i]]
+                    per.append(found[0] if found else None)
+                yield "{var}." + ".".join(path), cls, per
+        for cls in sorted(vocab.singletons):
+            for path in self._paths(cls):
+                obj = layout.objects[cls][0]
+                yield (
+                    f"{cls}.{'.'.join(path)}",
+                    None,
+                    ["" if self._follow(i, obj, path) == values[i] else None for i in range(n)],
+                )
+        common = max(set(map(repr, values)), key=[repr(v) for v in values].count)
+        constant = next(v for v in values if repr(v) == common)
+        yield repr(constant), None, ["" if v == constant else None for v in values]
+
+    def _paths(self, cls: str) -> list[tuple[str, ...]]:
+        vocab = self.lifter.vocab
+        spec = vocab.domain.classes.get(cls)
+        if spec is None:
+            return []
+        out: list[tuple[str, ...]] = []
+        for attr in spec.attributes:
+            out.append((attr,))
+        for attr in spec.attributes:
+            target = vocab.reference_class(cls, attr)
+            if target is not None:
+                out += [(attr, other) for other in vocab.domain.classes[target].attributes]
+        return out
+
+    def _follow(self, i: int, obj: str | None, path: tuple[str, ...]) -> Any:
+        if obj is None:
+            return None
+        state, static = self._state(i), self._static(i)
+        current: Any = obj
+        for attr in path:
+            if current in state.layout.object_class:
+                if attr not in state.layout.attributes[state.layout.object_class[current]]:
+                    return None
+                current = state.get(current, attr)
+            else:
+                current = static_value(static, current, attr)
+            if current is None:
+                return None
+        return current
+
+    def when(self) -> str | None:
+        """The looped objects' boolean attributes that held at every call."""
+        parts = []
+        vocab = self.lifter.vocab
+        for var, cls in self.loops.items():
+            objects = self.loop_objects[var]
+            spec = vocab.domain.classes[cls]
+            for attr, kind in spec.attributes.items():
+                if kind != "bool" or (cls, attr) in self.lifter._constant_attrs:
+                    continue
+                seen = {
+                    self._state(i).get(obj, attr)
+                    for i, obj in enumerate(objects)
+                    if obj is not None
+                }
+                if len(seen) == 1:
+                    parts.append(_literal(f"{var}.{attr}", seen.pop()))
+        return " and ".join(parts) or None
