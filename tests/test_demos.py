@@ -332,6 +332,21 @@ BAD: dict[str, tuple[Any, str, str]] = {
         "line 2: static_objects.depot",
         "no attribute 'colour'",
     ),
+    "wrong value type": (
+        lambda ls: edit(ls, 2, _set(["states", 0, 4], 1)),
+        "line 2: states[0][4]",
+        "p0.in_taxi is declared bool; got the number 1",
+    ),
+    "goal names no depot": (
+        lambda ls: edit(ls, 3, _set(["states", 1, 5], "Q")),
+        "line 3: states[1][5]",
+        "p0.goal is declared a depot object's name or null; got the string 'Q'",
+    ),
+    "bad options": (
+        lambda ls: edit(ls, 1, _set(["options", "layout"], "hexagon")),
+        "line 1: options.layout",
+        "Input should be 'small', 'classic', 'medium' or 'large'",
+    ),
     "two files joined": (lambda ls: [*ls, ls[0]], "line 4", "a second header line"),
     "lost a line": (lambda ls: ls[:2], "line 1: episodes", "the header says 2 episode(s)"),
     "empty": (lambda ls: "", "", "the file is empty"),
@@ -388,6 +403,8 @@ def test_reading_for_another_domain_is_refused(good_lines: list[str], registry, 
         (["--agent", "palm-et"], "--agent: needs --source agent"),
         (["--option", "layout=hexagon"], "--option.layout"),
         (["--source", "agent", "--agent", "nobody"], "--agent: no agent labelled so"),
+        (["--source", "optimal", "--train-episodes", "5"], "--train-episodes: needs --source"),
+        (["--option", "passengers=0"], "--option.passengers"),
     ],
 )
 def test_bad_demos_arguments_write_nothing(args, says, tmp_path: Path, capsys) -> None:
@@ -419,3 +436,12 @@ def test_the_docs_example_is_what_palm_demos_writes(tmp_path: Path, capsys) -> N
     args = ["--episodes", "3", "--seed", "0", "--starts", "reachable", "--out", str(out)]
     assert main(["demos", "taxi-classic-fickle", *args]) == 0
     assert out.read_bytes() == (ROOT / "docs" / "examples" / "taxi-demos.jsonl").read_bytes()
+
+
+def test_a_goal_out_of_reach_is_one_error_and_writes_nothing(tmp_path: Path, capsys) -> None:
+    out = tmp_path / "demos.jsonl"
+    dry = ["--option", "fuel_start=1", "--option", "fuel_station=[4,0]"]  # one move of fuel
+    assert main(["demos", "taxi-fuel", *dry, "--episodes", "1", "--out", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert "error: taxi-fuel: demonstration 0: no policy surely reaches the goal" in err
+    assert "nothing was written" in err and not out.exists()

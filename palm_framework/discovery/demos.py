@@ -26,8 +26,16 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from pydantic import ValidationError
 
-from palm_framework.errors import Problem, ProblemsError, describe_json, json_path, shown_text
+from palm_framework.errors import (
+    Problem,
+    ProblemsError,
+    describe_json,
+    json_path,
+    problems_from_validation,
+    shown_text,
+)
 from palm_framework.hierarchy.loader import _excerpt
 from palm_framework.protocols import Domain
 from palm_framework.state import Action, State, StateLayout
@@ -244,6 +252,8 @@ def read_demonstrations(
         bad(number, err)
         raise ProblemsError(problems) from None
     name = header["domain"]
+    if domain is not None:
+        problems += _options_problems(header["options"], domain, file)
     layouts: dict[str, StateLayout] = {}
     demos: list[Demonstration] = []
     for number, text, complete in lines[1:]:
@@ -368,6 +378,17 @@ def _parse(text: str, number: int, complete: bool, file: str) -> Any:
     return value
 
 
+def _options_problems(options: dict[str, Any], domain: Domain, file: str) -> list[Problem]:
+    """The header's domain options must be the domain's (its tasks can be drawn again)."""
+    try:
+        domain.Options.model_validate(options)
+    except ValidationError as err:
+        return problems_from_validation(
+            err, file, ["line 1: options"], data=options, model=domain.Options
+        )
+    return []
+
+
 def _registered(registry: Any, name: str) -> Domain:
     try:
         return registry.domain(name)()
@@ -442,8 +463,15 @@ def _episode(
             raise _Bad([], f"missing required field {key!r}")
     layout = _layout(value["layout"], domain, layouts)
     static = _static(value["static_objects"], domain)
+    object_class = dict(layout.object_class)
+    for cls, objs in static.items():
+        object_class.update((o, cls) for o in objs)
+    if domain is not None:
+        _check_static_types(static, domain, object_class)
     states = _states(value["states"], layout)
-    actions = _actions(value["actions"], len(states), layout, static, domain)
+    if domain is not None:
+        _check_state_types(states, domain, object_class)
+    actions = _actions(value["actions"], len(states), object_class, domain)
     rewards = _rewards(value["rewards"], len(actions))
     success = value["success"]
     if not isinstance(success, bool):
@@ -569,6 +597,60 @@ def _states(value: Any, layout: StateLayout) -> tuple[State, ...]:
     return tuple(out)
 
 
+def _fits(kind: str, value: Any, domain: Domain, object_class: Mapping[str, str]) -> bool:
+    """Whether ``value`` is of the declared attribute type ``kind`` (unknown kinds fit)."""
+    if kind in ("int", "float") and isinstance(value, bool):
+        return False
+    if kind == "int":
+        return isinstance(value, int)
+    if kind == "float":
+        return isinstance(value, int | float)
+    if kind == "bool":
+        return isinstance(value, bool)
+    if kind == "str":
+        return isinstance(value, str)
+    if kind in domain.classes:  # names an object of that class, or none
+        return value is None or (isinstance(value, str) and object_class.get(value) == kind)
+    return True
+
+
+def _type_problem(label: str, kind: str, value: Any, domain: Domain) -> str:
+    what = f"a {kind} object's name or null" if kind in domain.classes else kind
+    return f"{label} is declared {what}; got {describe_json(value)}"
+
+
+def _check_state_types(
+    states: Sequence[State], domain: Domain, object_class: Mapping[str, str]
+) -> None:
+    layout = states[0].layout
+    slots = [
+        (f"{o}.{a}", domain.classes[c].attributes[a])
+        for c, objs in layout.objects.items()
+        for o in objs
+        for a in layout.attributes[c]
+    ]
+    for i, state in enumerate(states):
+        for j, ((label, kind), value) in enumerate(zip(slots, state.values, strict=True)):
+            if not _fits(kind, value, domain, object_class):
+                raise _Bad(["states", i, j], _type_problem(label, kind, value, domain))
+
+
+def _check_static_types(
+    static: Mapping[str, Mapping[str, Mapping[str, Any]]],
+    domain: Domain,
+    object_class: Mapping[str, str],
+) -> None:
+    for cls, objs in static.items():
+        for obj, attrs in objs.items():
+            for attr, value in attrs.items():
+                kind = domain.classes[cls].attributes[attr]
+                if not _fits(kind, value, domain, object_class):
+                    raise _Bad(
+                        ["static_objects", cls, obj, attr],
+                        _type_problem(f"{obj}.{attr}", kind, value, domain),
+                    )
+
+
 def _slots(layout: StateLayout, shown: int = 6) -> str:
     names = [
         f"{o}.{a}" for c, objs in layout.objects.items() for o in objs for a in layout.attributes[c]
@@ -577,11 +659,7 @@ def _slots(layout: StateLayout, shown: int = 6) -> str:
 
 
 def _actions(
-    value: Any,
-    n_states: int,
-    layout: StateLayout,
-    static: Mapping[str, Mapping[str, Any]],
-    domain: Domain | None,
+    value: Any, n_states: int, object_class: Mapping[str, str], domain: Domain | None
 ) -> tuple[Action, ...]:
     if not isinstance(value, list):
         raise _Bad(["actions"], f"expected a list of actions, got {describe_json(value)}", value)
@@ -591,9 +669,6 @@ def _actions(
             f"{len(value)} action(s) for {n_states} state(s): an episode has one action fewer "
             "than states",
         )
-    object_class = dict(layout.object_class)
-    for cls, objs in static.items():
-        object_class.update((o, cls) for o in objs)
     out = []
     for i, item in enumerate(value):
         where: list[object] = ["actions", i]

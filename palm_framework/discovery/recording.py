@@ -338,12 +338,16 @@ def demos_command(
     if problems:
         raise ProblemsError(problems)
     experiment = with_options(load_experiment(name, registry), options or {})
-    if source == "optimal":
-        demos = record_optimal(experiment, episodes, seed, starts)
-        label = None
-    else:
-        label = agent_to_record(experiment, agent).spec.label
-        demos = record_agent(experiment, label, registry, episodes, seed, starts, train_episodes)
+    label = None if source == "optimal" else agent_to_record(experiment, agent).spec.label
+    try:
+        if label is None:
+            demos = record_optimal(experiment, episodes, seed, starts)
+        else:
+            demos = record_agent(
+                experiment, label, registry, episodes, seed, starts, train_episodes
+            )
+    except RunError as err:  # e.g. a sampler that gives up, a goal that cannot be reached
+        raise ProblemsError([Problem(name, "", f"{err}; nothing was written")]) from None
     wins = sum(d.success for d in demos)
     if wins == 0:
         raise ProblemsError(
