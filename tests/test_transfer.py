@@ -441,3 +441,34 @@ def test_loading_counts_made_with_another_m_warns(registry, tmp_path, capsys) ->
             "this subtask's learner has m = 10: pairs with 5 to 9 samples start unknown"
         ) in err
     assert err.count("warning:") == len(navigations), err
+
+
+def test_a_fully_loaded_agent_acts_as_the_one_that_saved_it(registry, tmp_path) -> None:
+    # After 100 episodes ET's put still has unknown pairs at Y, and at B its plan ties
+    # navigate(R) (the goal in 8 steps) with navigate(Y) (an unknown pair's vmax = 10 in 8):
+    # the saving agent's draw took navigate(R).  The file records that choice, so the
+    # loaded agent takes it too instead of exploring (77, 31, 31, 31, then 15 steps before).
+    exp = load_experiment("taxi-classic", registry, ["palm-et"])
+    saver, env = make_agent(exp, exp.agents[0], trial_task(exp, 0), 0, registry)
+    for _ in range(100):
+        saver.run_episode(env)
+    save_models(saver, tmp_path)
+    after = [saver.run_episode(env).steps for _ in range(5)]
+    assert after == [15] * 5
+    put = json.loads((tmp_path / f"put{SUFFIX}").read_text())
+    at_b = next(s for s in put["states"] if s["key"] == ["B", "taxi", "R"])
+    assert at_b["choice"] == ["navigate", ["R"]]
+    data = exp.spec.model_dump(by_alias=True)
+    data["agents"][0]["load_models"] = {"folder": str(tmp_path)}
+    loaded_exp = check_experiment(data, "exp.json", registry, ["palm-et"])
+    loaded, env = make_agent(loaded_exp, loaded_exp.agents[0], trial_task(exp, 0), 0, registry)
+    assert [loaded.run_episode(env).steps for _ in range(5)] == after
+    # without the recorded choices the loaded planner draws its own ties, and explores
+    for path in tmp_path.glob(f"*{SUFFIX}"):
+        content = json.loads(path.read_text())
+        for state in content["states"]:
+            state.pop("choice", None)
+        path.write_text(json.dumps(content))
+    loaded_exp = check_experiment(data, "exp.json", registry, ["palm-et"])
+    drawn, env = make_agent(loaded_exp, loaded_exp.agents[0], trial_task(exp, 0), 0, registry)
+    assert [drawn.run_episode(env).steps for _ in range(5)] == [77, 31, 31, 31, 15]

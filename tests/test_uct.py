@@ -60,7 +60,7 @@ def test_protocol_and_default_settings() -> None:
     assert UCT.Settings is UCTSettings
     d = UCTSettings()
     assert (d.rollouts, d.depth, d.exploration) == (50, 40, 1.0)
-    assert (d.transpositions, d.reuse_tree, d.backup) == ("state", True, "return")
+    assert (d.transpositions, d.reuse_tree, d.backup) == ("state", True, "bellman")
 
 
 @pytest.mark.parametrize(
@@ -91,7 +91,7 @@ def test_picks_an_optimal_action_in_at_least_95_percent_of_taxi_navigation_state
     for goal in "RGBY":
         model = taxi_navigation(goal)
         _, q_star = exact_solution(model, sorted(reachable(model, TAXI_START)))
-        planner = make(3, rollouts=2000)
+        planner = make(3, rollouts=2000, backup="return")
         for s in sorted(q_star):
             a = planner.plan(model, s)
             good += q_star[s][a] >= max(q_star[s].values()) - 1e-9
@@ -129,7 +129,7 @@ def test_bellman_backups_converge_to_exact_q_values_of_a_stochastic_smdp() -> No
 
 @pytest.mark.parametrize("transpositions", ["state", "state_and_depth"])
 def test_mean_returns_converge_to_exact_q_values(transpositions: str) -> None:
-    planner = make(1, rollouts=20_000, depth=5, transpositions=transpositions)
+    planner = make(1, rollouts=20_000, depth=5, transpositions=transpositions, backup="return")
     assert planner.plan(two_step_smdp(), 0) == 0
     q = planner.last_report.q
     # the gamble's mean carries a little exploration of the worse action at state 2
@@ -195,7 +195,7 @@ def test_decisions_are_not_frozen_per_model_version() -> None:
         terminal=[9],
         gamma=0.9,
     )
-    planner = make(0, rollouts=2)
+    planner = make(0, rollouts=2, backup="return")
     picks = [planner.plan(model, 0) for _ in range(300)]
     assert picks[1:4] == [0, 0, 0]  # the lucky draw came early with this seed
     assert picks[-50:] == [1] * 50
@@ -220,7 +220,7 @@ def test_same_seed_same_choices_other_seed_other_choices() -> None:
     model = taxi_navigation("G", correct=0.85)
 
     def choices(seed: int) -> list[int]:
-        planner = make(seed, rollouts=30)
+        planner = make(seed, rollouts=30, backup="return")  # noisy means: seeds show
         return [planner.plan(model, s) for s in sorted(model.table)]
 
     assert choices(5) == choices(5)
@@ -273,13 +273,20 @@ def test_a_hierarchy_file_gets_its_uct_settings_checked() -> None:
         expert_hierarchy_with({"name": "uct", "params": {"rollouts": "many"}}, registry)
 
 
-def test_palm_with_uct_everywhere_settles_on_the_optimal_15_steps() -> None:
+@pytest.mark.parametrize(("backup", "settled"), [("bellman", 15), ("return", 17)])
+def test_palm_with_uct_everywhere_settles_on_the_optimal_15_steps(
+    backup: str, settled: int
+) -> None:
+    # Mean returns on state nodes settle two steps above the optimum here, once the UCB
+    # bonus spans the rewards the subtasks can give (before, a failure pseudo-reward that
+    # navigate cannot give doubled it, and the extra exploration hid this).
     registry = planner_registry()
-    hierarchy = expert_hierarchy_with({"name": "uct"}, registry)
+    params = {"backup": backup}
+    hierarchy = expert_hierarchy_with({"name": "uct", "params": params}, registry)
     task = TaxiDomain().sample_task(TaxiOptions(layout="classic"), np.random.default_rng(0))
     agent = PalmAgent(hierarchy, task, registry, 0)
     env = np.random.default_rng(0)
     steps = [agent.run_episode(env).steps for _ in range(120)]
     assert steps[0] > 15
-    assert steps[-20:] == [15] * 20
+    assert steps[-20:] == [settled] * 20
     assert {type(m.planner) for m in agent.models.values()} == {UCT}

@@ -130,7 +130,8 @@ def pretrained_models(
         carried = []
         for model in learner.models.values():
             if model.key[0] in pre.spec.subtasks:  # type: ignore[index]
-                content = export_model(learner, model)
+                # counts only: the planner's choices belong to the pretraining task
+                content = export_model(learner, model, choices=False)
                 if content is not None:
                     source = f"pretraining task {i} of {agent.spec.label}"
                     carried.append(ModelRecord(content, source))

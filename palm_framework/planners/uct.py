@@ -16,11 +16,11 @@ driving around) this learns far faster than a tree, at the price of mixing horiz
 depth-limited problem UCT's analysis speaks of; transpositions are still shared soundly.
 Statistics live in flat lists indexed by node and pair rather than in node objects.
 
-**Backups.**  With ``backup="return"`` (the default) a pair's value is the mean of the
-simulated returns that passed it: classic UCT.  On a state node those returns start at
-different depths and include the early, exploring simulations, so its mean is a mix of
-horizons and policies and need not converge to the pair's value (on Taxi navigation about 94%
-of decisions were optimal whatever the rollouts).  With ``backup="bellman"`` a pair's value is
+**Backups.**  With ``backup="return"`` a pair's value is the mean of the simulated returns
+that passed it: classic UCT.  On a state node those returns start at different depths and
+include the early, exploring simulations, so its mean is a mix of horizons and policies and
+need not converge to the pair's value (on Taxi navigation about 94% of decisions were
+optimal whatever the rollouts).  With ``backup="bellman"`` (the default) a pair's value is
 recomputed on the way back up from the model's own outcome probabilities and the current
 values of its successors, ``sum p (r + gamma**k max_a' Q(s', a'))``: a sampled, asynchronous
 value iteration over the states the simulations reach.  It has no horizon to mix: once the
@@ -95,7 +95,7 @@ class UCTSettings(BaseModel):
         description="Keep the search statistics across decisions while the model is unchanged.",
     )
     backup: Literal["return", "bellman"] = Field(
-        "return",
+        "bellman",
         description=(
             "A pair's value: the mean of the simulated returns through it (classic UCT), or "
             "its Bellman backup from the model's outcomes and its successors' values "

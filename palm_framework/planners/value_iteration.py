@@ -73,11 +73,14 @@ class _Entry:
         "bounds",
         "hit_report",
         "index",
+        "last",
         "mark",
         "policy",
+        "preferred",
         "qs",
         "roots",
         "rows",
+        "states",
         "values",
         "version",
     )
@@ -86,6 +89,7 @@ class _Entry:
         self.version: int | None = None
         self.roots: list[int] = []
         self.index: dict[int, int] = {}  # state id -> position in the plan
+        self.states: list[int] = []  # position in the plan -> state id
         self.mark: Any = None  # the model's change mark when the plan was made, if it has one
         self.policy: dict[int, int] = {}  # position -> greedy action drawn for it
         self.qs: list[float] = []  # Q of every pair of the plan
@@ -94,6 +98,10 @@ class _Entry:
         self.hit_report: PlanReport | None = None
         self.values: dict[int, float] = {}  # warm start: last value of each state id
         self.rows: dict[int, _Row] = {}  # state id -> its flattened actions and outcomes
+        #: state id -> the action last chosen there, under any version (see ``choices``)
+        self.last: dict[int, int] = {}
+        #: state id -> the action to take among tied ones instead of drawing (see ``prefer``)
+        self.preferred: dict[int, int] = {}
 
 
 @dataclass(slots=True)
@@ -185,6 +193,7 @@ class ValueIteration:
         entry.mark = model.change_mark() if hasattr(model, "changed_since") else None
         entry.roots = roots
         entry.index = {s: i for i, s in enumerate(sol.states)}
+        entry.states = sol.states
         entry.policy = {}
         entry.qs = sol.q.tolist()
         entry.actions = sol.pair_action.tolist()
@@ -219,17 +228,38 @@ class ValueIteration:
 
     def _choice(self, entry: _Entry, pos: int) -> int:
         """The greedy action at plan position ``pos``: drawn uniformly among the actions
-        within TIE_TOLERANCE of the best the first time it is asked, then kept."""
+        within TIE_TOLERANCE of the best the first time it is asked (unless ``prefer`` named
+        one of them for this state), then kept."""
         found = entry.policy.get(pos)
         if found is not None:
             return found
         lo, hi = entry.bounds[pos]
-        qs = entry.qs
+        qs, actions = entry.qs, entry.actions
         best = max(qs[lo:hi])
         tied = [i for i in range(lo, hi) if qs[i] >= best - TIE_TOLERANCE]
-        pick = tied[0] if len(tied) == 1 else tied[int(self.rng.random() * len(tied))]
-        action = entry.policy[pos] = entry.actions[pick]
+        state = entry.states[pos]
+        if len(tied) == 1:
+            pick = tied[0]
+        else:
+            hint = entry.preferred.get(state)
+            hinted = [i for i in tied if actions[i] == hint]
+            pick = hinted[0] if hinted else tied[int(self.rng.random() * len(tied))]
+        action = entry.policy[pos] = entry.last[state] = actions[pick]
         return action
+
+    def choices(self, model: LearnedModel) -> dict[int, int]:
+        """The action last chosen at each state of ``model`` (saved with a model's file)."""
+        entry = self._models.get(model)
+        return dict(entry.last) if entry is not None else {}
+
+    def prefer(self, model: LearnedModel, choices: dict[int, int]) -> None:
+        """Among tied actions at these states take the given one instead of drawing.
+
+        Loading a saved model passes the saving agent's :meth:`choices`, so that where its
+        plan had ties (an unknown pair promises ``vmax``, which can equal a sure goal) the
+        loaded agent takes the branch the saving one took, and acts as it did.
+        """
+        self._models.entry(model).preferred.update(choices)
 
     def solve(
         self, model: LearnedModel, state: int

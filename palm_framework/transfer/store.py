@@ -71,6 +71,8 @@ class StateEntry(_Strict):
     key: Any
     ending: Literal["running", "goal", "failure"]
     children: list[Any] = Field(default_factory=list)
+    #: the child the saving agent's planner last chose here (absent if none or unknown)
+    choice: Any = None
 
 
 class LearnerEntry(_Strict):
@@ -112,22 +114,30 @@ class ModelRecord:
 # --------------------------------------------------------------------------- writing
 
 
-def export_model(agent: PalmAgent, model: SubtaskModel) -> ModelFile | None:
+def export_model(agent: PalmAgent, model: SubtaskModel, choices: bool = True) -> ModelFile | None:
     """The file content of one of ``agent``'s models; None if its learner cannot export
-    (a given model is not learned, so it is not saved)."""
+    (a given model is not learned, so it is not saved).
+
+    With ``choices`` each state also records the child the planner last chose there, if the
+    planner can say (``choices``, as value iteration can).
+    """
     export = getattr(model.learner, "export_counts", None)
     if export is None:
         return None
     name, args = model.key  # type: ignore[misc]
     space = model.space
     counts = export()
+    chosen_by = getattr(model.planner, "choices", None)
+    chosen = chosen_by(model.learner.model) if choices and chosen_by is not None else {}
     states = []
     for sid, key in enumerate(space.state_keys):
+        choice = chosen.get(sid)
         states.append(
             StateEntry(
                 key=key_to_json(key),
                 ending=space.endings[sid].name.lower(),  # type: ignore[arg-type]
                 children=[key_to_json(space.action_keys[a]) for a in space.applicable[sid]],
+                choice=None if choice is None else key_to_json(space.action_keys[choice]),
             )
         )
     pairs = [
@@ -190,7 +200,7 @@ def dump_model(content: ModelFile) -> str:
     parts = [
         head + ",",
         ' "states": [',
-        ",\n".join("  " + json.dumps(s) for s in states),
+        ",\n".join("  " + json.dumps(_without_empty_choice(s)) for s in states),
         " ],",
         ' "counts": ' + json.dumps(counts)[:-1] + ', "pairs": [',
         ",\n".join("  " + json.dumps(p) for p in pairs),
@@ -198,6 +208,11 @@ def dump_model(content: ModelFile) -> str:
         "}",
     ]
     return "\n".join(parts) + "\n"
+
+
+def _without_empty_choice(state: dict[str, Any]) -> dict[str, Any]:
+    """A state's line: ``choice`` only where there is one (so such lines read as before)."""
+    return {k: v for k, v in state.items() if k != "choice" or v is not None}
 
 
 def model_label(key: Any) -> str:
@@ -354,10 +369,13 @@ def install(agent: PalmAgent, record: ModelRecord) -> Installed:
         return False
 
     ids: dict[Any, int] = {}
+    hints: dict[int, int] = {}
     for entry in data.states:
         key = key_from_json(entry.key)
         actions = [space.action_id(key_from_json(c)) for c in entry.children if kept(c)]
         ids[key] = space.observe(key, _ENDINGS[entry.ending], actions)
+        if entry.choice is not None and entry.choice in entry.children and kept(entry.choice):
+            hints[ids[key]] = space.action_id(key_from_json(entry.choice))
     pairs = []
     for pair in data.counts.pairs:
         if not kept(pair.action):
@@ -394,6 +412,9 @@ def install(agent: PalmAgent, record: ModelRecord) -> Installed:
         load({"format": counts.format, "m": counts.m, "vmax": counts.vmax, "pairs": pairs})
     except ValueError as err:
         raise ProblemsError([Problem(record.source, "counts", str(err))]) from None
+    prefer = getattr(model.planner, "prefer", None)
+    if prefer is not None and hints:
+        prefer(model.learner.model, hints)
     agent.models[record.key] = model
     return Installed(
         data.label, len(pairs), len(data.counts.pairs) - len(pairs), tuple(sorted(dropped))
