@@ -12,9 +12,10 @@ variables and the values they hold at its end.  For a segment of more than one s
 3. if ``R`` lies within the goal's own variables, the prefix works on the same variables as
    the segment (driving the taxi closer to its target): the segment is a *leaf subtask*
    whose children are primitive steps;
-4. otherwise the prefix is cut after each *landmark*: a step that sets a subgoal variable to
-   a fixed value (a pickup sets ``in_taxi`` to True) and is the only change of it in the
-   prefix.  Each piece gets the subgoal variables whose last change lies in it (minus those
+4. otherwise the prefix is cut after each *landmark*: a step that changes one variable of
+   the subgoal and nothing else, sets it to a fixed value (a pickup sets ``in_taxi`` to True,
+   where a Cleanup move that also turns the agent changes two) and is the only change of it
+   in the prefix.  Each piece gets the subgoal variables whose last change lies in it (minus those
    that merely follow another: a riding passenger's position follows the taxi's); a piece
    with no goal joins the next one, so pieces stay contiguous, as MAXQ needs;
 5. each piece is decomposed in turn; ``u`` is a primitive child.
@@ -161,7 +162,10 @@ def _pieces(
     """
     landmarks: dict[int, set[GroundVar]] = {}
     for t in range(start, end):
-        for v in traj.changes[t] & subgoal:
+        own = _without_followers(traj.changes[t], known.followers)
+        if len(own) != 1:
+            continue  # a landmark does one thing (a move that also turns the agent does not)
+        for v in own & subgoal:
             if sets_constant(known.models, traj.actions[t], v, traj.states[t]) and (
                 _changes_of(traj, v, start, end) == [t]
             ):

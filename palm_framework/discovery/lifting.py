@@ -130,6 +130,7 @@ class Lifter:
         self._group_segments()
         self._absorb_subsets()
         self._wrap_pieces()
+        self._inline_cycles()
         self._name_groups()
         nodes: dict[str, Node] = {"root": self._root_node()}
         for group in self.groups:
@@ -212,6 +213,44 @@ class Lifter:
                             self._join(host, ep, child)
                     elif not child.primitive:
                         stack.append(child)
+
+    def _inline_cycles(self) -> None:
+        """MAXQ graphs are acyclic: where a subtask's segment holds (through other subtasks)
+        a segment of its own subtask, that inner segment's steps are inlined into its
+        parent, as HI-MAT merges a child whose goal is its parent's."""
+        import networkx as nx
+
+        for _ in range(10 * len(self.groups) + 10):
+            graph = nx.DiGraph()
+            where: dict[tuple[int, int], list[tuple[Segment, int]]] = {}
+            for group in self.groups:
+                graph.add_node(id(group))
+                for inst in group.instances:
+                    for i, child in enumerate(inst.segment.children):
+                        host = self.group_of.get(id(child))
+                        if host is not None:
+                            graph.add_edge(id(group), id(host))
+                            where.setdefault((id(group), id(host)), []).append((inst.segment, i))
+            try:
+                cycle = nx.find_cycle(graph)
+            except nx.NetworkXNoCycle:
+                return
+            parent_id, child_id = cycle[-1][:2]
+            for parent, _ in where[(parent_id, child_id)]:
+                self._inline_children(parent, child_id)
+
+    def _inline_children(self, parent: Segment, group_id: int) -> None:
+        children: list[Segment] = []
+        for child in parent.children:
+            host = self.group_of.get(id(child))
+            if host is not None and id(host) == group_id:
+                host.instances = [i for i in host.instances if i.segment is not child]
+                del self.group_of[id(child)]
+                children += child.children or [child]
+            else:
+                children.append(child)
+        parent.children = children
+        self.groups = [g for g in self.groups if g.instances]
 
     def _host_for_piece(self, ep: Episode, seg: Segment) -> Group | None:
         state = ep.traj.states[seg.start]
@@ -380,7 +419,29 @@ class Lifter:
             for child in inst.segment.children:
                 key = self._child_key(inst.episode, child)
                 records.setdefault(key, []).append((inst, child))
-        return [self._call(key, recs, role_params, value_params) for key, recs in records.items()]
+        calls = [self._call(key, recs, role_params, value_params) for key, recs in records.items()]
+        if parents and all(inst.segment.leaf for inst in parents):
+            calls += [Call(name) for name in self._siblings([c.task for c in calls])]
+        return calls
+
+    def _siblings(self, used: Sequence[str]) -> list[str]:
+        """Argument-free primitives that change nothing the used ones do not: a leaf that
+        drove north, south and east in the demonstrations may also drive west."""
+        primitives = self.vocab.domain.primitives
+        changes: set[str] = set()
+        for name in used:
+            model = self.models.get(name)
+            if model is None or primitives[name].params:
+                return []
+            changes |= model.changes
+        return [
+            name
+            for name, model in self.models.items()
+            if name not in used
+            and not primitives[name].params
+            and model.changes
+            and model.changes <= changes
+        ]
 
     def _child_key(self, ep: Episode, child: Segment) -> str:
         group = self.group_of.get(id(child))

@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import ast
 import os
+import re
 from pathlib import Path
 from typing import Any
 
@@ -115,7 +116,7 @@ def abstraction(node: Node, domain: Domain) -> dict[str, str]:
     for text in [*texts, *_class_wide_texts(class_wide, node), *node.relevant]:
         if text in features.values():
             continue
-        features[_feature_name(text, used)] = text
+        features[_feature_name(node.names.get(text, text), used)] = text
     return features
 
 
@@ -134,7 +135,8 @@ def _feature_name(text: str, used: set[str]) -> str:
     if text.startswith("[") and " in " in text:
         base = text.rsplit(" in ", 1)[1].rstrip("]").strip() + "s"
     else:
-        base = "".join(ch if ch.isalnum() else "_" for ch in text).strip("_") or "feature"
+        base = re.sub(r"_+", "_", "".join(c if c.isalnum() else "_" for c in text)).strip("_")
+        base = base[:32].rstrip("_") or "feature"
     name, n = base, 1
     while name in used:
         n += 1

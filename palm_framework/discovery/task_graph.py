@@ -55,10 +55,11 @@ class NodeSpec(_Strict):
     )
     goal: str | None = Field(None, description="Goal predicate; the root may omit it.")
     failure: str | None = Field(None, description="Failure predicate.")
-    relevant: list[str] = Field(
+    relevant: list[str] | dict[str, str] = Field(
         default_factory=list,
         description="Expressions of the variables the subtask's dynamics depend on, beyond "
-        "those of its goal, failure and parameters.",
+        "those its goal and failure read: a list, or feature name -> expression to name "
+        "the features of the state abstraction.",
     )
     children: list[CallSpec] = Field(min_length=1)
 
@@ -96,6 +97,8 @@ class Node:
     relevant: list[str] = field(default_factory=list)
     children: list[Call] = field(default_factory=list)
     description: str = ""
+    #: expression -> the feature name an expert gave it
+    names: dict[str, str] = field(default_factory=dict)
 
 
 @dataclass
@@ -162,7 +165,9 @@ class TaskGraph:
                 entry["goal"] = node.goal
             if node.failure is not None:
                 entry["failure"] = node.failure
-            if node.relevant:
+            if node.relevant and node.names:
+                entry["relevant"] = {node.names.get(r, r): r for r in node.relevant}
+            elif node.relevant:
                 entry["relevant"] = node.relevant
             entry["children"] = [_call_json(c) for c in node.children]
             nodes[name] = entry
@@ -196,12 +201,13 @@ def from_spec(spec: TaskGraphSpec) -> TaskGraph:
             dict(n.params),
             n.goal,
             n.failure,
-            list(n.relevant),
+            list(n.relevant.values()) if isinstance(n.relevant, dict) else list(n.relevant),
             [
                 Call(c.task, {k: str(v) for k, v in c.args.items()}, dict(c.for_), c.when)
                 for c in n.children
             ],
             n.description,
+            {e: k for k, e in n.relevant.items()} if isinstance(n.relevant, dict) else {},
         )
         for name, n in spec.nodes.items()
     }
