@@ -425,3 +425,31 @@ def test_palm_run_writes_the_report(tmp_path, monkeypatch, capsys) -> None:
     with (folder / "episodes.csv").open(newline="") as handle:
         assert len(list(csv.DictReader(handle))) == 10  # the replay adds no row
     assert read_run(folder).labels == ["palm-et"]
+
+
+# --------------------------------------------------------------------------- docs
+
+
+@pytest.mark.parametrize(
+    "name", ["taxi-expert", "taxi-hiergen", "cleanup-expert", "cleanup-amended", "cleanup-flat"]
+)
+def test_the_docs_show_each_drawing_as_palm_draw_makes_it(name: str, tmp_path, capsys) -> None:
+    import matplotlib
+
+    committed = ROOT / "docs" / "pictures" / f"{name}.svg"
+    assert f"](pictures/{name}.svg)" in (ROOT / "docs" / "hierarchy-language.md").read_text()
+    made = tmp_path / f"{name}.svg"
+    assert main(["draw", name, "--layout", "networkx", "--out", str(made)]) == 0
+    version = re.search(r"Matplotlib v([0-9.]+)", committed.read_text(encoding="utf-8"))
+    if version is None or version.group(1) != matplotlib.__version__:
+        pytest.skip("drawn with another matplotlib, whose glyph outlines differ")
+    assert made.read_bytes() == committed.read_bytes(), (
+        f"docs/pictures/{name}.svg is stale: palm draw {name} --layout networkx --out {committed}"
+    )
+
+
+def test_the_readme_shows_the_episode_gifs() -> None:
+    readme = (ROOT / "README.md").read_text(encoding="utf-8")
+    for name, frames in (("taxi-fickle-et", 16), ("cleanup-ac", 16)):
+        assert f"(docs/pictures/{name}.gif)" in readme
+        assert Image.open(ROOT / "docs" / "pictures" / f"{name}.gif").n_frames == frames

@@ -434,6 +434,7 @@ def _notes(picture: Picture) -> tuple[dict[int, str], list[str]]:
 def render(picture: Picture, path: Path | None = None, how: Layout = "auto") -> Any:
     """Draw ``picture``; save it to ``path`` (suffix picks the format) and return the
     matplotlib figure."""
+    from matplotlib import rc_context
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
     from matplotlib.patches import FancyArrowPatch, FancyBboxPatch
@@ -563,7 +564,12 @@ def render(picture: Picture, path: Path | None = None, how: Layout = "auto") -> 
     if path is not None:
         path.parent.mkdir(parents=True, exist_ok=True)
         suffix = path.suffix.lstrip(".").lower() or "png"
-        figure.savefig(str(path), format=suffix, dpi=200 if suffix == "png" else 100)
+        # no date stamp in the file, so drawing the same hierarchy gives the same file
+        stamp = {"Date": None} if suffix in ("svg", "pdf") else {}
+        with rc_context({"svg.hashsalt": "palm"}):  # and the same ids inside it
+            figure.savefig(
+                str(path), format=suffix, dpi=200 if suffix == "png" else 100, metadata=stamp
+            )
     return figure
 
 

@@ -70,9 +70,11 @@ def _png(figure: Any, dpi: int = 150) -> bytes:
 
 def _svg(figure: Any) -> bytes:
     buffer = io.BytesIO()
-    figure.savefig(buffer, format="svg")
-    # matplotlib stamps the date into the file; leave it out so a report is reproducible
-    return re.sub(rb"<dc:date>.*?</dc:date>", b"", buffer.getvalue())
+    from matplotlib import rc_context
+
+    with rc_context({"svg.hashsalt": "palm"}):  # reproducible: fixed ids, no date
+        figure.savefig(buffer, format="svg", metadata={"Date": None})
+    return buffer.getvalue()
 
 
 # --------------------------------------------------------------------------- parts
