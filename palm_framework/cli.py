@@ -587,13 +587,14 @@ def _cmd_play(args: argparse.Namespace) -> int:
     agent = experiment.agents[0]
     task = trial_task(experiment, 0)
     palm, env_rng = make_agent(experiment, agent, task, 0, registry)
-    for _ in range(args.train):
-        palm.run_episode(env_rng)
-    if args.out is not None:
+    if args.out is not None:  # checks the task can draw itself, then trains and records
         from palm_framework.pictures.frames import play_to_file
 
-        print(play_to_file(palm, task, env_rng, args.out, args.max_steps, agent.spec.label))
+        print(play_to_file(palm, task, env_rng, args.out, args.max_steps, agent.spec.label,
+                           args.train))  # fmt: skip
         return 0
+    for _ in range(args.train):
+        palm.run_episode(env_rng)
     shown = 0
 
     def show(stack: list[str], action: Any, state: Any, reward: float) -> None:

@@ -187,15 +187,24 @@ def save_frames(frames: list[Frame], path: Path) -> Path:
 
 
 def play_to_file(
-    agent: Any, task: Any, env_rng: np.random.Generator, out: Path, max_frames: int, label: str
+    agent: Any,
+    task: Any,
+    env_rng: np.random.Generator,
+    out: Path,
+    max_frames: int,
+    label: str,
+    train: int = 0,
 ) -> str:
-    """``palm play --out``: record the next episode of ``agent`` into ``out``; the line
-    saying what was written."""
+    """``palm play --out``: check that the task can draw itself and ``out`` names a GIF or
+    PNG, learn ``train`` episodes, then record the next one into ``out``; the line saying
+    what was written."""
     require_rgb(task, "command line")
     if out.suffix.lower() not in (".gif", ".png"):
         raise ProblemsError(
             [Problem("command line", "--out", "expected a .gif or .png file name", str(out))]
         )
+    for _ in range(train):
+        agent.run_episode(env_rng)
     recording = record_episode(agent, task, env_rng, max_frames)
     save_frames(recording.frames, out)
     return f"{label}: {recording.summary} -> {out}"
