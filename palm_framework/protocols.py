@@ -70,7 +70,11 @@ class HelperSpec:
 
 @runtime_checkable
 class Task(Protocol):
-    """One MDP of a domain.  Pure: stepping takes the state and a random generator."""
+    """One MDP of a domain.  Pure: stepping takes the state and a random generator.
+
+    Optional capabilities, which commands ask for by name and refuse cleanly without:
+    drawing a state as a picture (:class:`RendersRGB`).
+    """
 
     domain: str
     layout: StateLayout
