@@ -310,8 +310,8 @@ def test_per_episode_moving_median_and_time_curves() -> None:
     assert total.mean == [5, 6, 9, 13, 15]
 
 
-def test_plot_options_on_the_command_line(tmp_path, capsys) -> None:
-    folder = _tiny_run(tmp_path)
+def test_plot_options_on_the_command_line(tiny_run, tmp_path, capsys) -> None:
+    folder = tiny_run
     out = tmp_path / "steps.png"
     args = ["plot", str(folder), "--metric", "steps", "--median", "5", "--log", "--out", str(out)]
     assert main(args) == 0
@@ -324,14 +324,13 @@ def test_plot_options_on_the_command_line(tmp_path, capsys) -> None:
 # --------------------------------------------------------------------------- runs
 
 
-def _tiny_run(tmp_path: Path, name: str = "run", report: bool = False) -> Path:
-    folder = tmp_path / name
-    if not (folder / "episodes.csv").is_file():
-        args = ["run", "taxi-classic", "--trials", "2", "--episodes", "40", "--jobs", "1",
-                "--quiet", "--out", str(folder)]  # fmt: skip
-        if not report:
-            args.append("--no-report")
-        assert main(args) == 0
+@pytest.fixture(scope="module")
+def tiny_run(tmp_path_factory) -> Path:
+    """A run of deterministic classic Taxi, 2 trials of 40 episodes, without its report."""
+    folder = tmp_path_factory.mktemp("tiny") / "run"
+    args = ["run", "taxi-classic", "--trials", "2", "--episodes", "40", "--jobs", "1",
+            "--quiet", "--out", str(folder), "--no-report"]  # fmt: skip
+    assert main(args) == 0
     return folder
 
 
@@ -372,8 +371,8 @@ def _images(page: str) -> list[tuple[str, bytes]]:
     ]
 
 
-def test_report_is_self_contained_and_shows_every_part(tmp_path, registry, capsys) -> None:
-    folder = _tiny_run(tmp_path)
+def test_report_is_self_contained_and_shows_every_part(tiny_run, capsys) -> None:
+    folder = tiny_run
     assert main(["report", str(folder)]) == 0
     page = (folder / "report.html").read_text(encoding="utf-8")
     # nothing is fetched: every src is inline data, no link goes out
@@ -401,8 +400,8 @@ def test_report_is_self_contained_and_shows_every_part(tmp_path, registry, capsy
     assert "palm-framework" in page and "value_iteration" in page
 
 
-def test_report_side_by_side(tmp_path, capsys) -> None:
-    a = _tiny_run(tmp_path, "a")
+def test_report_side_by_side(tiny_run, tmp_path, capsys) -> None:
+    a = tiny_run
     b = tmp_path / "b"
     args = ["run", "taxi-classic-fickle", "--trials", "2", "--episodes", "30", "--jobs", "1",
             "--quiet", "--agents", "palm-et", "--out", str(b), "--no-report"]  # fmt: skip
