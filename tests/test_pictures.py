@@ -243,6 +243,15 @@ def test_grounded_drawing_shows_each_grounding(registry) -> None:
     assert "navigate_to(x=p.goal.x, y=p.goal.y)" in dashed
 
 
+def test_arrows_round_the_rows_stay_inside_the_picture(registry) -> None:
+    picture = drawing.grounded_picture(load_hierarchy("taxi-expert", registry), _taxi())
+    figure = drawing.render(picture, None, "networkx")
+    _, routes, _ = drawing.layout(picture, "networkx")
+    low, high = figure.axes[0].get_xlim()
+    xs = [x for route in routes for x, _ in route]
+    assert low < min(xs) and max(xs) < high
+
+
 def test_palm_draw_writes_svg_and_png(tmp_path, capsys) -> None:
     svg = tmp_path / "et.svg"
     assert main(["draw", "taxi-expert", "--layout", "networkx", "--out", str(svg)]) == 0

@@ -431,6 +431,32 @@ def _notes(picture: Picture) -> tuple[dict[int, str], list[str]]:
     return marks, notes
 
 
+Box = tuple[float, float, float, float]  # left, bottom, right, top in inches
+
+
+def _overlap(a: Box, b: Box) -> bool:
+    return a[0] < b[2] and b[0] < a[2] and a[1] < b[3] and b[1] < a[3]
+
+
+def _label_spot(mark: str, a: Point, b: Point, placed: list[Box], boxes: list[Box]) -> Point:
+    """Where on the segment a-b the label ``mark`` goes: the first of a few spots (from
+    about two thirds down) where it covers no label placed before and no box; ``placed``
+    gains its box."""
+    width = _text_size(mark, LABEL_PT, MONO)[0] + 0.05
+    height = LABEL_PT * 1.4 / 72.0
+    spots = (0.62, 0.45, 0.78, 0.32, 0.88, 0.2)
+    for t in spots:
+        x, y = a[0] + (b[0] - a[0]) * t, a[1] + (b[1] - a[1]) * t
+        box = (x - width / 2, y - height / 2, x + width / 2, y + height / 2)
+        if not any(_overlap(box, other) for other in (*placed, *boxes)):
+            break
+    else:
+        x, y = a[0] + (b[0] - a[0]) * spots[0], a[1] + (b[1] - a[1]) * spots[0]
+        box = (x - width / 2, y - height / 2, x + width / 2, y + height / 2)
+    placed.append(box)
+    return x, y
+
+
 def render(picture: Picture, path: Path | None = None, how: Layout = "auto") -> Any:
     """Draw ``picture``; save it to ``path`` (suffix picks the format) and return the
     matplotlib figure."""
@@ -444,8 +470,9 @@ def render(picture: Picture, path: Path | None = None, how: Layout = "auto") -> 
     xy, routes, kind = layout(picture, how)
     nodes = picture.nodes
     marks, notes = _notes(picture)
-    left = min(xy[n][0] - nodes[n].width / 2 for n in nodes)
-    right = max(xy[n][0] + nodes[n].width / 2 for n in nodes)
+    bends = [x for route in routes for x, _ in route]  # arrows may pass outside the boxes
+    left = min([xy[n][0] - nodes[n].width / 2 for n in nodes] + bends)
+    right = max([xy[n][0] + nodes[n].width / 2 for n in nodes] + bends)
     top = max(xy[n][1] + nodes[n].height / 2 for n in nodes)
     bottom = min(xy[n][1] - nodes[n].height / 2 for n in nodes)
     note_h = len(notes) * LABEL_PT * 1.3 / 72.0
@@ -469,6 +496,16 @@ def render(picture: Picture, path: Path | None = None, how: Layout = "auto") -> 
         style="italic",
         va="center",
     )
+    placed: list[Box] = []
+    boxes = {
+        n: (
+            xy[n][0] - b.width / 2,
+            xy[n][1] - b.height / 2,
+            xy[n][0] + b.width / 2,
+            xy[n][1] + b.height / 2,
+        )
+        for n, b in nodes.items()
+    }
     for i, route in enumerate(routes):
         if kind == "dot":  # Bezier pieces, then the straight last bit to the box
             codes = [Curve.MOVETO] + [Curve.CURVE4] * (len(route) - 2) + [Curve.LINETO]
@@ -491,10 +528,10 @@ def render(picture: Picture, path: Path | None = None, how: Layout = "auto") -> 
                 (ax, ay) = (bx, by) = route[len(route) // 2]
             else:
                 (ax, ay), (bx, by) = route[0], route[1]
-            t = 0.62
+            lx, ly = _label_spot(mark, (ax, ay), (bx, by), placed, list(boxes.values()))
             axes.text(
-                ax + (bx - ax) * t,
-                ay + (by - ay) * t,
+                lx,
+                ly,
                 mark,
                 fontsize=LABEL_PT,
                 family=MONO,
