@@ -373,6 +373,25 @@ def test_inspect_of_a_folder_without_models_is_exit_2(tmp_path, capsys) -> None:
     assert "neither a run folder" in capsys.readouterr().err
 
 
+def test_report_and_inspect_bad_input_is_exit_2(tiny_run, tmp_path, capsys) -> None:
+    assert main(["report", str(tmp_path)]) == 2
+    assert "has no experiment.json" in capsys.readouterr().err
+    assert main(["report", str(tiny_run), "--out", str(tmp_path / "r.txt")]) == 2
+    assert "expected an .html file name" in capsys.readouterr().err
+    assert main(["inspect", str(tiny_run), "--agent", "palm-xx"]) == 2
+    assert "the run has palm-et, palm-ht, rmax-flat" in capsys.readouterr().err
+
+
+def test_large_frames_are_shrunk_for_the_report() -> None:
+    from palm_framework.pictures.frames import Frame
+
+    task = _taxi(layout="large")
+    frames = [Frame(task.render_rgb(task.initial_state()), f"{i}") for i in range(3)]
+    assert frames[0].image.shape[1] > 1000
+    gif = Image.open(io.BytesIO(gif_bytes(frames, max_width=480)))
+    assert gif.size[0] == 480 and gif.n_frames == 3
+
+
 def _images(page: str) -> list[tuple[str, bytes]]:
     return [
         (kind, base64.b64decode(data))

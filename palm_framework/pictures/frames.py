@@ -137,8 +137,31 @@ def _caption_lines(frames: list[Frame]) -> int:
     return min(3, max(len(_wrap(f.caption, width, draw, face)) for f in frames))
 
 
-def gif_bytes(frames: list[Frame]) -> bytes:
-    """An animated GIF of ``frames`` that loops; the last frame lingers."""
+def shrunk(frames: list[Frame], max_width: int) -> list[Frame]:
+    """``frames`` scaled down to at most ``max_width`` pixels wide (a large grid's frames
+    would make a heavy page)."""
+    from PIL import Image
+
+    width = frames[0].image.shape[1]
+    if width <= max_width:
+        return frames
+    height = round(frames[0].image.shape[0] * max_width / width)
+    return [
+        Frame(
+            np.asarray(
+                Image.fromarray(f.image).resize((max_width, height), Image.Resampling.LANCZOS)
+            ),
+            f.caption,
+        )
+        for f in frames
+    ]
+
+
+def gif_bytes(frames: list[Frame], max_width: int | None = None) -> bytes:
+    """An animated GIF of ``frames`` that loops; the last frame lingers.  With
+    ``max_width``, wider frames are scaled down first (their captions keep their size)."""
+    if max_width is not None:
+        frames = shrunk(frames, max_width)
     lines = _caption_lines(frames)
     images = [captioned(f, lines) for f in frames]
     durations = [FRAME_MS] * (len(images) - 1) + [LAST_FRAME_MS]

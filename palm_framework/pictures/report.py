@@ -34,8 +34,9 @@ from palm_framework.experiments.summary import SummaryRow, run_summary
 MEDIAN_WINDOW = 10
 #: ground states above which the exact optimum is not attempted
 OPTIMUM_STATE_LIMIT = 200_000
-#: frames of an episode kept at most
+#: frames of an episode kept at most, and their largest width in pixels
 EPISODE_FRAMES = 120
+EPISODE_WIDTH = 480
 PANELS = (
     # (key, metric, view, window, title)
     ("cumulative-reward", "reward", "cumulative", 1, "cumulative reward"),
@@ -154,7 +155,7 @@ def record_settled_episodes(
         recording = record_episode(palm, task, env_rng, EPISODE_FRAMES)
         path = episode_file(folder, agent.spec.label)
         path.parent.mkdir(parents=True, exist_ok=True)
-        path.write_bytes(gif_bytes(recording.frames))
+        path.write_bytes(gif_bytes(recording.frames, EPISODE_WIDTH))
         path.with_suffix(".txt").write_text(
             f"episode {experiment.spec.episodes + 1} of trial 0: {recording.summary}\n",
             encoding="utf-8",
