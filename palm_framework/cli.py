@@ -197,6 +197,9 @@ def _parser() -> argparse.ArgumentParser:
     from palm_framework.pictures.commands import add_commands
 
     add_commands(sub)  # draw, report, inspect
+    from palm_framework.discovery.commands import add_commands as add_discovery_commands
+
+    add_discovery_commands(sub)  # learn-hierarchy, convert
     return parser
 
 

@@ -54,6 +54,15 @@ def test_example_is_valid(path: Path, registry) -> None:
     if isinstance(data, dict) and "agents" in data:
         experiment = check_experiment(data, str(path), registry)
         assert experiment.agents
+    elif isinstance(data, dict) and data.get("format") == "palm-task-graph":
+        from palm_framework.discovery.phase2 import to_hierarchy
+        from palm_framework.discovery.task_graph import check_structure, read_task_graph
+
+        graph, _ = read_task_graph(path)
+        domain = registry.domain(graph.domain)()
+        check_structure(graph, domain.primitives, str(path))
+        hierarchy = check_hierarchy(to_hierarchy(graph, domain), str(path), registry)
+        assert hierarchy.root == graph.root
     else:
         hierarchy = check_hierarchy(data, str(path), registry)
         assert hierarchy.root in hierarchy.subtasks

@@ -90,18 +90,28 @@ def exploration_samples(
     walks: int = 3,
     walk_length: int = 20,
 ) -> list[Sample]:
-    """Every action once from each demonstrated state, then random walks from the first.
+    """Every action from each demonstrated state and from each state one step off it, then
+    random walks from the first.
 
     Demonstrations alone show only legal, useful actions; a model of what an action checks
-    needs to see it fail too (a pickup away from the passenger).
+    needs to see it fail too (a pickup away from the passenger), and near misses (a taxi in
+    the passenger's column but not its row) are one step off the demonstrated path.
     """
     out: list[Sample] = []
-    for state in states:
-        if task.is_terminal(state):
-            continue
-        for action in task.actions(state):
-            nxt, reward, _ = task.step(state, action, rng)
-            out.append(Sample(state, action, nxt, reward))
+    frontier = list(dict.fromkeys(states))
+    seen = set(frontier)
+    for depth in range(2):
+        reached: list[State] = []
+        for state in frontier:
+            if task.is_terminal(state):
+                continue
+            for action in task.actions(state):
+                nxt, reward, _ = task.step(state, action, rng)
+                out.append(Sample(state, action, nxt, reward))
+                if depth == 0 and nxt not in seen:
+                    seen.add(nxt)
+                    reached.append(nxt)
+        frontier = reached
     for _ in range(walks):
         state = states[0]
         for _ in range(walk_length):

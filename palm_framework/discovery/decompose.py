@@ -196,6 +196,16 @@ def _changes_of(traj: Trajectory, var: GroundVar, start: int, end: int) -> list[
 def _without_followers(
     vars_: set[GroundVar], followers: frozenset[tuple[GroundVar, GroundVar]]
 ) -> set[GroundVar]:
-    """Drop a variable that only ever changes together with another of the set (a riding
-    passenger's x follows the taxi's x): the other one is the goal."""
-    return {v for v in vars_ if not any((v, w) in followers for w in vars_ if w != v)}
+    """Each variable that only ever changes together with another (a riding passenger's x
+    follows the taxi's x) stands for that one: the goal is about what drives it."""
+    drivers: dict[GroundVar, GroundVar] = {}
+    for v, w in sorted(followers):
+        drivers.setdefault(v, w)
+    out: set[GroundVar] = set()
+    for v in vars_:
+        seen = {v}
+        while v in drivers and drivers[v] not in seen:
+            v = drivers[v]
+            seen.add(v)
+        out.add(v)
+    return out

@@ -24,7 +24,7 @@ from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
 
-from palm_framework.discovery.variables import GroundVar, Vocabulary, static_value
+from palm_framework.discovery.variables import GroundVar, Vocabulary, same_value, static_value
 from palm_framework.protocols import Task
 from palm_framework.state import State
 
@@ -51,14 +51,14 @@ class Template:
     def holds(self, state: State, obj: str, static: Static, task: Task | None) -> bool:
         mine = state.get(obj, self.attr) if self.kind != "helper" else None
         if self.kind == "constant":
-            return bool(mine == self.other)
+            return same_value(mine, self.other)
         if self.kind == "reference":
             ref_attr, attr = self.other
             named = state.get(obj, ref_attr)
-            return bool(mine == _attribute(state, named, attr, static))
+            return same_value(mine, _attribute(state, named, attr, static))
         if self.kind == "singleton":
             cls, attr = self.other
-            return bool(mine == _singleton_value(state, cls, attr, static))
+            return same_value(mine, _singleton_value(state, cls, attr, static))
         assert task is not None
         return bool(task.helper(self.other)(state, obj))
 

@@ -26,7 +26,13 @@ from palm_framework.discovery.cat import Trajectory
 from palm_framework.discovery.decompose import Segment
 from palm_framework.discovery.goals import Classifier, Static, loop_variable
 from palm_framework.discovery.task_graph import Call, Node, TaskGraph
-from palm_framework.discovery.variables import GroundVar, Vocabulary, static_value, value
+from palm_framework.discovery.variables import (
+    GroundVar,
+    Vocabulary,
+    same_value,
+    static_value,
+    value,
+)
 from palm_framework.hierarchy.loader import primitive_parameters
 from palm_framework.state import State
 
@@ -174,6 +180,7 @@ class Lifter:
                 if g is not small
                 and g.leaf
                 and small.signature < g.signature
+                and _roles_covered(small.signature, g.signature)
                 and small.schemas() <= g.schemas()
             ]
             if not hosts:
@@ -260,7 +267,10 @@ class Lifter:
         fits = [
             g
             for g in self.groups
-            if (signature == g.signature or (g.leaf and signature < g.signature))
+            if (
+                signature == g.signature
+                or (g.leaf and signature < g.signature and _roles_covered(signature, g.signature))
+            )
             and (schema in g.schemas() or self._calls_primitive(g, schema))
         ]
         return max(fits, key=lambda g: len(g.instances)) if fits else None
@@ -476,7 +486,7 @@ class Lifter:
                     child.goal.get((self._role_object(group, child, role), attr))
                     for _, child in records
                 ]
-                call.args[pname] = scope.bind_value(values, self._value_type(role[0], attr))
+                call.args[pname] = scope.bind_value(values, self._value_type(role[0], attr), attr)
         call.loops = scope.loops
         call.when = scope.when()
         return call
@@ -498,6 +508,17 @@ class Lifter:
                         bucket = seen.setdefault((cls, attr), set())
                         bucket.update(repr(state.get(n, attr)) for n in names)
         return {k for k, v in seen.items() if len(v) <= 1}
+
+
+def _fits(attribute_type: str, kind: str) -> bool:
+    """Whether an attribute of this declared type can bind a parameter of ``kind``."""
+    return attribute_type == kind or "any" in (attribute_type, kind)
+
+
+def _roles_covered(small: frozenset[tuple[Role, str]], big: frozenset[tuple[Role, str]]) -> bool:
+    """Whether every object role of ``big`` (not a singleton) is one ``small`` has too, so a
+    segment of ``small`` can fill all of ``big``'s parameters."""
+    return {r for r, _ in big if r[1] is not None} <= {r for r, _ in small}
 
 
 def _literal(subject: str, constant: Any) -> str:
@@ -560,14 +581,26 @@ class _Scope:
         self.loop_objects[var] = [None] * len(self.records)
         return var
 
-    def bind_value(self, values: Sequence[Any], kind: str) -> str:
-        """The candidate expression equal to the value in the most records."""
-        best: tuple[int, int, str, str | None, list[str | None]] | None = None
-        for rank, (text, loop_cls, per_record) in enumerate(self._candidates(values)):
+    def bind_value(self, values: Sequence[Any], kind: str, attr: str) -> str:
+        """The candidate expression equal to the value in the most records.
+
+        An expression over the scope's objects wins over a constant once it matches at least
+        half of the calls (a fickle passenger's goal may have changed since the call, and a
+        constant that fits a few demonstrations, every ride going to R, generalises worse);
+        among those, one that ends in the same attribute (``y`` from ``p.goal.y`` for
+        ``taxi.y == y``) comes first, then the most matches.
+        """
+        ranked = []
+        for rank, (text, loop_cls, per_record, fixed) in enumerate(self._candidates(values, kind)):
             score = sum(per_record[i] is not None for i in range(len(values)))
-            key = (score, -rank)
-            if best is None or key > best[:2]:
-                best = (score, -rank, text, loop_cls, per_record)
+            named = text.rsplit(".", 1)[-1] == attr
+            ranked.append((score, -rank, named, fixed, text, loop_cls, per_record))
+        scope = [c for c in ranked if not c[3] and 2 * c[0] >= len(values)]
+        if scope:
+            chosen = max(scope, key=lambda c: (c[2], c[0], c[1]))
+        else:
+            chosen = max(ranked, key=lambda c: (c[0], c[1]))
+        best = (chosen[0], chosen[1], chosen[4], chosen[5], chosen[6])
         assert best is not None
         _, _, text, loop_cls, per_record = best
         if loop_cls is not None:
@@ -579,79 +612,69 @@ class _Scope:
             text = text.replace("{var}", var)
         return text
 
-    def _candidates(self, values: Sequence[Any]):
-        """``(text, loop class or None, per-record match)``; a match is the object the loop
-        variable stood for (or ``""`` without a loop), None where the candidate misses."""
+    def _candidates(self, values: Sequence[Any], kind: str):
+        """``(text, loop class or None, per-record match, is the constant)``; a match is the
+        object the loop variable stood for (or ``""`` without a loop), None where it misses.
+        Only expressions of the parameter's type are candidates."""
         n = len(values)
         vocab = self.lifter.vocab
+
+        def hits(found: Sequence[Any]) -> list[str | None]:
+            return ["" if same_value(f, v) else None for f, v in zip(found, values, strict=True)]
+
         for (role, attr), pname in self.value_params.items():
-            yield (
-                pname,
-                None,
-                [
-                    "" if inst.segment.goal.get((inst.roles.get(role), attr)) == values[i] else None
-                    for i, (inst, _) in enumerate(self.records)
-                ],
-            )
+            if self.lifter._value_type(role[0], attr) == kind:
+                goals = [
+                    inst.segment.goal.get((inst.roles.get(role), attr)) for inst, _ in self.records
+                ]
+                yield pname, None, hits(goals), False
         for role, pname in self.role_params.items():
-            for path in self._paths(role[0]):
-                yield (
-                    f"{pname}.{'.'.join(path)}",
-                    None,
-                    [
-                        ""
-                        if self._follow(i, self.records[i][0].roles.get(role), path) == values[i]
-                        else None
-                        for i in range(n)
-                    ],
-                )
+            for path in self._paths(role[0], kind):
+                found = [
+                    self._follow(i, self.records[i][0].roles.get(role), path) for i in range(n)
+                ]
+                yield f"{pname}.{'.'.join(path)}", None, hits(found), False
         layout = self._state(0).layout
         for var, cls in list(self.loops.items()):
-            for path in self._paths(cls):
-                yield (
-                    f"{var}.{'.'.join(path)}",
-                    None,
-                    [
-                        ""
-                        if self._follow(i, self.loop_objects[var][i], path) == values[i]
-                        else None
-                        for i in range(n)
-                    ],
-                )
+            for path in self._paths(cls, kind):
+                found = [self._follow(i, self.loop_objects[var][i], path) for i in range(n)]
+                yield f"{var}.{'.'.join(path)}", None, hits(found), False
         for cls in layout.objects:
             if cls in vocab.singletons or cls in self.loops.values():
                 continue
-            for path in self._paths(cls):
+            for path in self._paths(cls, kind):
                 per: list[str | None] = []
                 for i in range(n):
                     names = self._state(i).layout.objects.get(cls, ())
-                    found = [o for o in names if self._follow(i, o, path) == values[i]]
-                    per.append(found[0] if found else None)
-                yield "{var}." + ".".join(path), cls, per
+                    matching = [o for o in names if same_value(self._follow(i, o, path), values[i])]
+                    per.append(matching[0] if matching else None)
+                yield "{var}." + ".".join(path), cls, per, False
         for cls in sorted(vocab.singletons):
-            for path in self._paths(cls):
-                obj = layout.objects[cls][0]
+            obj = layout.objects[cls][0]
+            for path in self._paths(cls, kind):
                 yield (
                     f"{cls}.{'.'.join(path)}",
                     None,
-                    ["" if self._follow(i, obj, path) == values[i] else None for i in range(n)],
+                    hits([self._follow(i, obj, path) for i in range(n)]),
+                    False,
                 )
         common = max(set(map(repr, values)), key=[repr(v) for v in values].count)
         constant = next(v for v in values if repr(v) == common)
-        yield repr(constant), None, ["" if v == constant else None for v in values]
+        yield repr(constant), None, hits([constant] * n), True
 
-    def _paths(self, cls: str) -> list[tuple[str, ...]]:
+    def _paths(self, cls: str, kind: str) -> list[tuple[str, ...]]:
+        """Attribute paths from an object of ``cls`` to a value of type ``kind``:
+        ``x`` and, through an attribute that names an object, ``goal.x``."""
         vocab = self.lifter.vocab
         spec = vocab.domain.classes.get(cls)
         if spec is None:
             return []
-        out: list[tuple[str, ...]] = []
-        for attr in spec.attributes:
-            out.append((attr,))
+        out = [(a,) for a, t in spec.attributes.items() if _fits(t, kind)]
         for attr in spec.attributes:
             target = vocab.reference_class(cls, attr)
             if target is not None:
-                out += [(attr, other) for other in vocab.domain.classes[target].attributes]
+                attrs = vocab.domain.classes[target].attributes
+                out += [(attr, other) for other, t in attrs.items() if _fits(t, kind)]
         return out
 
     def _follow(self, i: int, obj: str | None, path: tuple[str, ...]) -> Any:

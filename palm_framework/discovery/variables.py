@@ -80,6 +80,11 @@ def changed(before: State, after: State) -> set[GroundVar]:
     }
 
 
+def same_value(a: Any, b: Any) -> bool:
+    """Equal, and not a boolean standing for an integer (Python's ``False == 0``)."""
+    return a == b and isinstance(a, bool) == isinstance(b, bool)
+
+
 def value(state: State, var: GroundVar) -> Any:
     return state.values[state.layout.index(*var)]
 
