@@ -305,8 +305,19 @@ def test_phase2_converts_et_to_et(registry, tmp_path) -> None:
         path = tmp_path / f"{name}.json"
         path.write_text(json.dumps(spec), encoding="utf-8")
         folder = tmp_path / f"run-{name}"
-        code = main(["run", str(path), "--out", str(folder), "--jobs", "1", "--quiet",
-                     "--no-plot", "--no-report"])
+        code = main(
+            [
+                "run",
+                str(path),
+                "--out",
+                str(folder),
+                "--jobs",
+                "1",
+                "--quiet",
+                "--no-plot",
+                "--no-report",
+            ]
+        )
         assert code == 0
         lines = (folder / "episodes.csv").read_text(encoding="utf-8").splitlines()
         header = lines[0].split(",")
@@ -411,11 +422,31 @@ def test_four_rooms_end_to_end(tmp_path, capsys) -> None:
     path = tmp_path / "rooms-experiment.json"
     path.write_text(json.dumps(spec), encoding="utf-8")
     run = tmp_path / "run"
-    code = main(["run", str(path), "--out", str(run), "--jobs", "1", "--quiet", "--no-plot",
-                 "--no-report"])
+    code = main(
+        ["run", str(path), "--out", str(run), "--jobs", "1", "--quiet", "--no-plot", "--no-report"]
+    )
     assert code == 0
     steps = [
         int(line.split(",")[3])
         for line in (run / "episodes.csv").read_text(encoding="utf-8").splitlines()[1:]
     ]
     assert steps[-10:] == [20] * 10  # the example's optimum: "optimal episodes take 20 steps"
+
+
+def test_palm_settles_on_the_learned_hierarchy(tmp_path) -> None:
+    """PALM on hierarchies/taxi-learned.json, fickle classic Taxi: the last 50 episodes of
+    three trials within 5% of the hierarchy's recursive optimum (17.4978, HT's)."""
+    spec = json.loads((ROOT / "experiments" / "learned-taxi-fickle.json").read_text("utf-8"))
+    spec["agents"] = [a for a in spec["agents"] if a["label"] == "palm-learned"]
+    spec["trials"] = 3
+    path = tmp_path / "learned.json"
+    path.write_text(json.dumps(spec), encoding="utf-8")
+    run = tmp_path / "run"
+    code = main(
+        ["run", str(path), "--out", str(run), "--jobs", "1", "--quiet", "--no-plot", "--no-report"]
+    )
+    assert code == 0
+    rows = [line.split(",") for line in (run / "episodes.csv").read_text("utf-8").splitlines()]
+    settled = [int(r[3]) for r in rows[1:] if int(r[2]) > 250]
+    assert len(settled) == 3 * 50
+    assert np.mean(settled) <= 1.05 * 17.4978
