@@ -14,7 +14,7 @@ import networkx as nx
 import numpy as np
 import pytest
 
-from palm_framework.analysis.optimal import GroundModel, recursive_optimum, reachable_states
+from palm_framework.analysis.optimal import GroundModel, reachable_states, recursive_optimum
 from palm_framework.cli import main
 from palm_framework.discovery import (
     LearningSettings,
