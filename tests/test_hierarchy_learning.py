@@ -196,13 +196,10 @@ def test_classifier_refuses_what_no_conjunction_separates(exact_models) -> None:
 # --------------------------------------------------------------------------- the task graph
 
 
-def _labelled(graph: nx.DiGraph) -> nx.DiGraph:
-    return nx.relabel_nodes(graph, {n: n for n in graph})
-
-
-def ht_graph(registry) -> nx.DiGraph:
+def task_graph_of(name: str) -> nx.DiGraph:
+    """A shipped hierarchy's subtask graph, primitives labelled by name, subtasks alike."""
     spec = HierarchySpec.model_validate_json(
-        (ROOT / "hierarchies" / "taxi-hiergen.json").read_text(encoding="utf-8")
+        (ROOT / "hierarchies" / f"{name}.json").read_text(encoding="utf-8")
     )
     graph = subtask_graph(spec)
     for node, data in graph.nodes(data=True):
@@ -217,7 +214,7 @@ def same_structure(a: nx.DiGraph, b: nx.DiGraph) -> bool:
 
 def test_learned_task_graph_has_hts_structure(learned, registry) -> None:
     graph = learned.task_graph
-    assert same_structure(graph.to_networkx(), ht_graph(registry))
+    assert same_structure(graph.to_networkx(), task_graph_of("taxi-hiergen"))
     root = graph.nodes[graph.root]
     drives = [n for n in graph.nodes.values() if n.params == {"x": "int", "y": "int"}]
     assert len(drives) == 1
@@ -230,21 +227,15 @@ def test_learned_task_graph_has_hts_structure(learned, registry) -> None:
     assert {c.task: c.args for c in get.children}[drives[0].name] == {"x": "p.x", "y": "p.y"}
 
 
-def test_a_different_structure_is_not_taken_for_hts(registry) -> None:
-    spec = HierarchySpec.model_validate_json(
-        (ROOT / "hierarchies" / "taxi-expert.json").read_text(encoding="utf-8")
-    )
-    graph = subtask_graph(spec)
-    for node, data in graph.nodes(data=True):
-        data["label"] = node if data["primitive"] else "subtask"
-    assert not same_structure(graph, ht_graph(registry))
+def test_a_different_structure_is_not_taken_for_hts() -> None:
+    assert not same_structure(task_graph_of("taxi-expert"), task_graph_of("taxi-hiergen"))
 
 
 @pytest.mark.parametrize("n", [5, 10])
 def test_fewer_demonstrations(n, demos, fickle, registry) -> None:
     """The structure holds with 10 demonstrations (and with these seeds 5; see the docs)."""
     result = learn_task_graph(demos[:n], fickle.domain, options=fickle.options.model_dump())
-    assert same_structure(result.task_graph.to_networkx(), ht_graph(registry))
+    assert same_structure(result.task_graph.to_networkx(), task_graph_of("taxi-hiergen"))
 
 
 def test_shipped_learned_hierarchy_is_what_the_commands_write(learned, fickle, tmp_path) -> None:
