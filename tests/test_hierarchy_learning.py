@@ -28,7 +28,7 @@ from palm_framework.discovery.action_models import (
     follower_pairs,
     learn_action_models,
 )
-from palm_framework.discovery.cat import END, START, build_cat, trajectory
+from palm_framework.discovery.cat import END, START, build_cat, trajectory, ultimate_actions
 from palm_framework.discovery.decompose import Knowledge, decompose
 from palm_framework.discovery.goals import learn_classifier
 from palm_framework.discovery.variables import vocabulary_of
@@ -154,6 +154,8 @@ def test_cat_edges(scripted) -> None:
     # the end checks the goal: the last moves set the rider's position, the putdown in_taxi
     assert cat.edges[putdown, END]["vars"] == {("p0", "in_taxi")}
     assert ("p0", "y") in cat.edges[13, END]["vars"]
+    # the ultimate actions: the last west (x), the last north (y) and the putdown
+    assert ultimate_actions(cat) == [11, 13, 14]
     assert nx.is_directed_acyclic_graph(cat)
 
 

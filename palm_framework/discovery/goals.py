@@ -20,7 +20,7 @@ would otherwise leave it at that.
 
 from __future__ import annotations
 
-from collections.abc import Callable, Iterable, Mapping, Sequence
+from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -285,6 +285,3 @@ def loop_variable(cls: str, taken: Iterable[str] = ()) -> str:
         n += 1
         name = f"{base}{n}"
     return name
-
-
-Labeller = Callable[[State], bool]

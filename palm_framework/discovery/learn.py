@@ -29,7 +29,8 @@ from palm_framework.discovery.cat import trajectory
 from palm_framework.discovery.decompose import Knowledge, decompose
 from palm_framework.discovery.demos import Demonstration, DemonstrationSet
 from palm_framework.discovery.goals import Classifier, Static, learn_classifier
-from palm_framework.discovery.lifting import Episode, Lifter
+from palm_framework.discovery.instances import Episode
+from palm_framework.discovery.lifting import Lifter
 from palm_framework.discovery.phase2 import to_hierarchy
 from palm_framework.discovery.recording import resample_task
 from palm_framework.discovery.task_graph import TaskGraph

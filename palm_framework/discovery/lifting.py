@@ -22,45 +22,13 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from palm_framework.discovery.action_models import ActionModels, ground_changes, ground_parents
-from palm_framework.discovery.cat import Trajectory
+from palm_framework.discovery.bindings import CallScope, literal
 from palm_framework.discovery.decompose import Segment
-from palm_framework.discovery.goals import Classifier, Static, loop_variable
+from palm_framework.discovery.goals import Classifier, loop_variable
+from palm_framework.discovery.instances import Episode, Instance, Role, roles_of, signature
 from palm_framework.discovery.task_graph import Call, Node, TaskGraph
-from palm_framework.discovery.variables import (
-    GroundVar,
-    Vocabulary,
-    same_value,
-    static_value,
-    value,
-)
+from palm_framework.discovery.variables import GroundVar, Vocabulary, value
 from palm_framework.hierarchy.loader import primitive_parameters
-from palm_framework.state import State
-
-Role = tuple[str, int | None]
-"""``(class, n)``: the n-th object of a class in a goal; ``(class, None)`` a singleton."""
-
-
-@dataclass
-class Episode:
-    """One demonstration as Phase 1 reads it."""
-
-    index: int
-    traj: Trajectory
-    static: Static
-    root: Segment
-
-
-@dataclass
-class Instance:
-    """A segment with the roles its goal gives to objects."""
-
-    episode: Episode
-    segment: Segment
-    roles: dict[Role, str]  # role -> object
-
-    @property
-    def state_at_call(self) -> State:
-        return self.episode.traj.states[self.segment.start]
 
 
 @dataclass
@@ -85,27 +53,6 @@ class Group:
                 if child.primitive and not child.piece:
                     out.add(inst.episode.traj.actions[child.start].name)
         return out
-
-
-def roles_of(goal: Mapping[GroundVar, Any], state: State, vocab: Vocabulary) -> dict[Role, str]:
-    """Roles of the objects a goal speaks of, numbered per class in goal order."""
-    roles: dict[Role, str] = {}
-    counts: dict[str, int] = {}
-    for obj, _ in sorted(goal):
-        cls = state.layout.object_class[obj]
-        if cls in vocab.singletons:
-            roles.setdefault((cls, None), obj)
-        elif obj not in roles.values():
-            roles[(cls, counts.get(cls, 0))] = obj
-            counts[cls] = counts.get(cls, 0) + 1
-    return roles
-
-
-def _signature(
-    goal: Mapping[GroundVar, Any], roles: Mapping[Role, str]
-) -> frozenset[tuple[Role, str]]:
-    by_object = {obj: role for role, obj in roles.items()}
-    return frozenset((by_object[obj], attr) for obj, attr in goal)
 
 
 class Lifter:
@@ -160,7 +107,7 @@ class Lifter:
         for ep, seg in self._composites():
             state = ep.traj.states[seg.start]
             roles = roles_of(seg.goal, state, self.vocab)
-            key = (seg.leaf, _signature(seg.goal, roles))
+            key = (seg.leaf, signature(seg.goal, roles))
             group = by_key.get(key)
             if group is None:
                 group = by_key[key] = Group(key[1], seg.leaf)
@@ -262,14 +209,14 @@ class Lifter:
     def _host_for_piece(self, ep: Episode, seg: Segment) -> Group | None:
         state = ep.traj.states[seg.start]
         roles = roles_of(seg.goal, state, self.vocab)
-        signature = _signature(seg.goal, roles)
+        piece = signature(seg.goal, roles)
         schema = ep.traj.actions[seg.start].name
         fits = [
             g
             for g in self.groups
             if (
-                signature == g.signature
-                or (g.leaf and signature < g.signature and _roles_covered(signature, g.signature))
+                piece == g.signature
+                or (g.leaf and piece < g.signature and _roles_covered(piece, g.signature))
             )
             and (schema in g.schemas() or self._calls_primitive(g, schema))
         ]
@@ -324,7 +271,7 @@ class Lifter:
                 if role in inst.roles and (inst.roles[role], attr) in inst.segment.goal
             ]
             if len(values) == 1 and samples:
-                literals.append(_literal(f"{subject}.{attr}", samples[0]))
+                literals.append(literal(f"{subject}.{attr}", samples[0]))
                 continue
             pname = attr if attrs.count(attr) == 1 and attr not in taken else f"{subject}_{attr}"
             taken.add(pname)
@@ -467,7 +414,9 @@ class Lifter:
         value_params: Mapping[tuple[Role, str], str],
     ) -> Call:
         group = next((g for g in self.groups if g.name == key), None)
-        scope = _Scope(self, role_params, value_params, records)
+        scope = CallScope(
+            self.vocab, self._value_type, self._constant_attrs, role_params, value_params, records
+        )
         call = Call(key)
         if group is None:  # a primitive: its arguments are objects
             spec = self.vocab.domain.primitives[key]
@@ -510,204 +459,7 @@ class Lifter:
         return {k for k, v in seen.items() if len(v) <= 1}
 
 
-def _fits(attribute_type: str, kind: str) -> bool:
-    """Whether an attribute of this declared type can bind a parameter of ``kind``."""
-    return attribute_type == kind or "any" in (attribute_type, kind)
-
-
 def _roles_covered(small: frozenset[tuple[Role, str]], big: frozenset[tuple[Role, str]]) -> bool:
     """Whether every object role of ``big`` (not a singleton) is one ``small`` has too, so a
     segment of ``small`` can fill all of ``big``'s parameters."""
     return {r for r, _ in big if r[1] is not None} <= {r for r, _ in small}
-
-
-def _literal(subject: str, constant: Any) -> str:
-    if constant is True:
-        return subject
-    if constant is False:
-        return f"not {subject}"
-    return f"{subject} == {constant!r}"
-
-
-class _Scope:
-    """The caller's scope over every record of one call: finds bindings that match."""
-
-    def __init__(
-        self,
-        lifter: Lifter,
-        role_params: Mapping[Role, str],
-        value_params: Mapping[tuple[Role, str], str],
-        records: Sequence[tuple[Instance, Segment]],
-    ) -> None:
-        self.lifter = lifter
-        self.role_params = role_params
-        self.value_params = value_params
-        self.records = records
-        self.loops: dict[str, str] = {}
-        #: loop variable -> the object it stood for in each record
-        self.loop_objects: dict[str, list[str | None]] = {}
-
-    def _state(self, i: int) -> State:
-        inst, child = self.records[i]
-        return inst.episode.traj.states[child.start]
-
-    def _static(self, i: int) -> Static:
-        return self.records[i][0].episode.static
-
-    def bind_object(self, cls: str, objects: Sequence[str]) -> str:
-        for role, pname in self.role_params.items():
-            if role[0] == cls and all(
-                inst.roles.get(role) == obj
-                for (inst, _), obj in zip(self.records, objects, strict=True)
-            ):
-                return pname
-        if cls in self.lifter.vocab.singletons:
-            return cls
-        var = self._loop(cls)
-        previous = self.loop_objects[var]
-        self.loop_objects[var] = [
-            p if p is not None else o for p, o in zip(previous, objects, strict=True)
-        ]
-        return var
-
-    def _loop(self, cls: str) -> str:
-        for var, c in self.loops.items():
-            if c == cls:
-                return var
-        var = loop_variable(
-            cls, [*self.role_params.values(), *self.value_params.values(), *self.loops]
-        )
-        self.loops[var] = cls
-        self.loop_objects[var] = [None] * len(self.records)
-        return var
-
-    def bind_value(self, values: Sequence[Any], kind: str, attr: str) -> str:
-        """The candidate expression equal to the value in the most records.
-
-        An expression over the scope's objects wins over a constant once it matches at least
-        half of the calls (a fickle passenger's goal may have changed since the call, and a
-        constant that fits a few demonstrations, every ride going to R, generalises worse);
-        among those, one that ends in the same attribute (``y`` from ``p.goal.y`` for
-        ``taxi.y == y``) comes first, then the most matches.
-        """
-        ranked = []
-        for rank, (text, loop_cls, per_record, fixed) in enumerate(self._candidates(values, kind)):
-            score = sum(per_record[i] is not None for i in range(len(values)))
-            named = text.rsplit(".", 1)[-1] == attr
-            ranked.append((score, -rank, named, fixed, text, loop_cls, per_record))
-        scope = [c for c in ranked if not c[3] and 2 * c[0] >= len(values)]
-        if scope:
-            chosen = max(scope, key=lambda c: (c[2], c[0], c[1]))
-        else:
-            chosen = max(ranked, key=lambda c: (c[0], c[1]))
-        best = (chosen[0], chosen[1], chosen[4], chosen[5], chosen[6])
-        assert best is not None
-        _, _, text, loop_cls, per_record = best
-        if loop_cls is not None:
-            var = self._loop(loop_cls)
-            previous = self.loop_objects[var]
-            self.loop_objects[var] = [
-                p if p is not None else o for p, o in zip(previous, per_record, strict=True)
-            ]
-            text = text.replace("{var}", var)
-        return text
-
-    def _candidates(self, values: Sequence[Any], kind: str):
-        """``(text, loop class or None, per-record match, is the constant)``; a match is the
-        object the loop variable stood for (or ``""`` without a loop), None where it misses.
-        Only expressions of the parameter's type are candidates."""
-        n = len(values)
-        vocab = self.lifter.vocab
-
-        def hits(found: Sequence[Any]) -> list[str | None]:
-            return ["" if same_value(f, v) else None for f, v in zip(found, values, strict=True)]
-
-        for (role, attr), pname in self.value_params.items():
-            if self.lifter._value_type(role[0], attr) == kind:
-                goals = [
-                    inst.segment.goal.get((inst.roles.get(role), attr)) for inst, _ in self.records
-                ]
-                yield pname, None, hits(goals), False
-        for role, pname in self.role_params.items():
-            for path in self._paths(role[0], kind):
-                found = [
-                    self._follow(i, self.records[i][0].roles.get(role), path) for i in range(n)
-                ]
-                yield f"{pname}.{'.'.join(path)}", None, hits(found), False
-        layout = self._state(0).layout
-        for var, cls in list(self.loops.items()):
-            for path in self._paths(cls, kind):
-                found = [self._follow(i, self.loop_objects[var][i], path) for i in range(n)]
-                yield f"{var}.{'.'.join(path)}", None, hits(found), False
-        for cls in layout.objects:
-            if cls in vocab.singletons or cls in self.loops.values():
-                continue
-            for path in self._paths(cls, kind):
-                per: list[str | None] = []
-                for i in range(n):
-                    names = self._state(i).layout.objects.get(cls, ())
-                    matching = [o for o in names if same_value(self._follow(i, o, path), values[i])]
-                    per.append(matching[0] if matching else None)
-                yield "{var}." + ".".join(path), cls, per, False
-        for cls in sorted(vocab.singletons):
-            obj = layout.objects[cls][0]
-            for path in self._paths(cls, kind):
-                yield (
-                    f"{cls}.{'.'.join(path)}",
-                    None,
-                    hits([self._follow(i, obj, path) for i in range(n)]),
-                    False,
-                )
-        common = max(set(map(repr, values)), key=[repr(v) for v in values].count)
-        constant = next(v for v in values if repr(v) == common)
-        yield repr(constant), None, hits([constant] * n), True
-
-    def _paths(self, cls: str, kind: str) -> list[tuple[str, ...]]:
-        """Attribute paths from an object of ``cls`` to a value of type ``kind``:
-        ``x`` and, through an attribute that names an object, ``goal.x``."""
-        vocab = self.lifter.vocab
-        spec = vocab.domain.classes.get(cls)
-        if spec is None:
-            return []
-        out = [(a,) for a, t in spec.attributes.items() if _fits(t, kind)]
-        for attr in spec.attributes:
-            target = vocab.reference_class(cls, attr)
-            if target is not None:
-                attrs = vocab.domain.classes[target].attributes
-                out += [(attr, other) for other, t in attrs.items() if _fits(t, kind)]
-        return out
-
-    def _follow(self, i: int, obj: str | None, path: tuple[str, ...]) -> Any:
-        if obj is None:
-            return None
-        state, static = self._state(i), self._static(i)
-        current: Any = obj
-        for attr in path:
-            if current in state.layout.object_class:
-                if attr not in state.layout.attributes[state.layout.object_class[current]]:
-                    return None
-                current = state.get(current, attr)
-            else:
-                current = static_value(static, current, attr)
-            if current is None:
-                return None
-        return current
-
-    def when(self) -> str | None:
-        """The looped objects' boolean attributes that held at every call."""
-        parts = []
-        vocab = self.lifter.vocab
-        for var, cls in self.loops.items():
-            objects = self.loop_objects[var]
-            spec = vocab.domain.classes[cls]
-            for attr, kind in spec.attributes.items():
-                if kind != "bool" or (cls, attr) in self.lifter._constant_attrs:
-                    continue
-                seen = {
-                    self._state(i).get(obj, attr)
-                    for i, obj in enumerate(objects)
-                    if obj is not None
-                }
-                if len(seen) == 1:
-                    parts.append(_literal(f"{var}.{attr}", seen.pop()))
-        return " and ".join(parts) or None

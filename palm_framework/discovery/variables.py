@@ -10,7 +10,7 @@ class.  Lifting is what lets a model learned from ``pickup(p0)`` in one demonstr
 
 from __future__ import annotations
 
-from collections.abc import Iterable, Mapping, Sequence
+from collections.abc import Iterable, Mapping
 from dataclasses import dataclass
 from typing import Any
 
@@ -125,21 +125,6 @@ def candidate_parents(
     objects = {effect_object, *map(str, action.args)}
     objects |= {layout.objects[c][0] for c in vocab.singletons if c in layout.objects}
     return [v for v in ground_variables(layout) if v[0] in objects]
-
-
-def objects_in(vars_: Iterable[GroundVar]) -> list[str]:
-    seen: dict[str, None] = {}
-    for obj, _ in vars_:
-        seen.setdefault(obj, None)
-    return list(seen)
-
-
-def layout_of(states: Sequence[State]) -> StateLayout:
-    return states[0].layout
-
-
-def class_of(layout: StateLayout, obj: str) -> str:
-    return layout.object_class[obj]
 
 
 def static_value(static: Mapping[str, Mapping[str, Mapping[str, Any]]], obj: Any, attr: str) -> Any:
