@@ -330,10 +330,7 @@ def _hierarchies_html(page: RunPage) -> str:
     parts = []
     for name, uri in page.hierarchies:
         if uri.startswith("data:"):
-            parts.append(
-                f"<figure><img class='hierarchy' alt='{_e(name)}' src='{uri}'>"
-                f"<figcaption>{_e(name)}</figcaption></figure>"
-            )
+            parts.append(f"<figure><img class='hierarchy' alt='{_e(name)}' src='{uri}'></figure>")
         else:
             parts.append(f"<p class='note'>{_e(name)}: {_e(uri)}</p>")
     return "".join(parts)
