@@ -76,6 +76,17 @@ def _parser() -> argparse.ArgumentParser:
         metavar="DIR",
         help="finish the run in DIR: keep its complete trials, run the others",
     )
+    run.add_argument(
+        "--executor",
+        metavar="NAME",
+        help="where trials run: 'process' (worker processes, the default), 'ray' (a Ray "
+        "cluster; pip install 'palm-framework[ray]'), or an executor plugin's name",
+    )
+    run.add_argument(
+        "--address",
+        metavar="ADDRESS",
+        help="with --executor ray: the cluster to join (default: a local Ray instance)",
+    )
     run.add_argument("--no-plot", action="store_true", help="do not draw plot.png at the end")
     run.add_argument(
         "--no-report",
@@ -185,6 +196,14 @@ def _parser() -> argparse.ArgumentParser:
         "episode, in ms)",
     )
     plot.add_argument("--out", type=Path, metavar="FILE", help="the image (default DIR/plot.png)")
+    plot.add_argument(
+        "--measure",
+        action="append",
+        metavar="NAME",
+        help="for a sweep's folder: what is drawn against each swept setting (repeatable; "
+        "cumulative_steps, cumulative_reward, last_steps, last_reward; default "
+        "cumulative_steps and last_steps)",
+    )
     from palm_framework.pictures.commands import add_plot_options
 
     add_plot_options(plot)
@@ -296,6 +315,10 @@ def _check_all(names: list[str], args: argparse.Namespace) -> None:
 
 
 def _cmd_run(args: argparse.Namespace) -> int:
+    from palm_framework.experiments.sweep_run import is_sweep, run_sweep
+
+    if is_sweep(args):
+        return run_sweep(args, _registry(args), _cmd_run)
     from palm_framework.experiments.config import agent_trials, load_notes
     from palm_framework.experiments.parallel import default_jobs
     from palm_framework.experiments.progress import make_progress
@@ -325,6 +348,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
         finished = None
     for note in load_notes(experiment):
         print(f"warning: {note}", file=sys.stderr)
+    executor = _executor(args)
     spec = experiment.spec
     total = len(units_of(experiment))
     todo = total - (len(finished.units) if finished else 0)
@@ -335,9 +359,11 @@ def _cmd_run(args: argparse.Namespace) -> int:
         if agent_trials(experiment, a) < spec.trials
     ]
     only = f" (fewer for {', '.join(fewer)})" if fewer else ""
+    slots = executor.slots(todo) if executor is not None and todo else max(1, min(jobs, todo))
+    where = f" on {executor.name}" if executor is not None else ""
     print(
         f"{spec.name}: {len(experiment.agents)} agent(s) x {spec.trials} trial(s){only} x "
-        f"{spec.episodes} episodes, seed {spec.seed}, {max(1, min(jobs, todo))} job(s) -> {out}"
+        f"{spec.episodes} episodes, seed {spec.seed}, {slots} job(s){where} -> {out}"
     )
     if finished is not None:
         dropped = (
@@ -355,6 +381,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
             args.save_models,
             jobs=jobs,
             resume=finished,
+            executor=executor,
         )
     except KeyboardInterrupt:
         print(f"interrupted; {_kept(out)}", file=sys.stderr)
@@ -374,6 +401,21 @@ def _cmd_run(args: argparse.Namespace) -> int:
     if args.save_models is not None:
         print(f"models: {args.save_models}")
     return 0
+
+
+def _executor(args: argparse.Namespace) -> Any:
+    """The executor ``--executor`` names; None (the process pool as ``--jobs`` says) if none."""
+    address = getattr(args, "address", None)
+    name = getattr(args, "executor", None)
+    if name is None and address is not None:
+        raise ProblemsError(
+            [Problem("command line", "--address", "needs --executor (e.g. ray)", address)]
+        )
+    if name is None:
+        return None
+    from palm_framework.experiments.executors import make_executor
+
+    return make_executor(name, args.jobs, address)
 
 
 def _kept(out: Path) -> str:
@@ -621,6 +663,17 @@ def _cmd_play(args: argparse.Namespace) -> int:
 
 
 def _cmd_plot(args: argparse.Namespace) -> int:
+    from palm_framework.experiments.sweep_run import SWEEP_FILE, write_sweep_results
+
+    if (args.folder / SWEEP_FILE).is_file():
+        from palm_framework.experiments.sweep_run import read_sweep
+        from palm_framework.experiments.sweep_summary import plot_sweep, sweep_table
+
+        record = read_sweep(args.folder)
+        table = sweep_table(args.folder, record)
+        print(f"sweep plot: {plot_sweep(args.folder, record, table, args.measure, args.out)}")
+        print(write_sweep_results(args.folder, plot=False)[-1])
+        return 0
     from palm_framework.experiments.plot import plot_run
     from palm_framework.experiments.run_folder import read_run
     from palm_framework.experiments.summary import run_summary, write_summary
@@ -636,6 +689,11 @@ def _cmd_plot(args: argparse.Namespace) -> int:
 
 
 def _cmd_summary(args: argparse.Namespace) -> int:
+    from palm_framework.experiments.sweep_run import SWEEP_FILE, write_sweep_results
+
+    if (args.folder / SWEEP_FILE).is_file():
+        print("\n".join(write_sweep_results(args.folder, plot=False)))
+        return 0
     from palm_framework.experiments.run_folder import read_run
     from palm_framework.experiments.summary import format_markdown, run_summary, write_summary
 

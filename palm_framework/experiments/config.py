@@ -137,6 +137,12 @@ class ExperimentSpec(_Strict):
     summary_episodes: int = Field(
         50, ge=1, description="How many final episodes the printed summary averages."
     )
+    sweep: dict[str, Any] | None = Field(
+        None,
+        description="Run one experiment per combination of settings: dotted path (e.g. "
+        "'agents.palm-et.learner.m', 'options.fickle_probability') -> list of values, a "
+        "grid; the lists under 'zip' are paired. See docs/experiments.md.",
+    )
 
     @model_validator(mode="after")
     def _labels_unique(self) -> ExperimentSpec:
@@ -182,6 +188,8 @@ class Experiment:
     domain: Any
     options: BaseModel
     agents: list[ResolvedAgent]
+    #: a sweep's points (:class:`~palm_framework.experiments.sweeps.Point`), each checked
+    points: list[Any] = field(default_factory=list)
 
 
 def agent_trials(experiment: Experiment, agent: ResolvedAgent) -> int:
@@ -278,7 +286,13 @@ def check_experiment(
             problems.extend(err.problems)
     if problems:
         raise ProblemsError(problems)
-    return Experiment(spec, file, domain, options, resolved)  # type: ignore[arg-type]
+    experiment = Experiment(spec, file, domain, options, resolved)  # type: ignore[arg-type]
+    if spec.sweep is not None:
+        from palm_framework.experiments.sweeps import check_shape, expand
+
+        check_shape(spec.sweep, file)
+        experiment.points = expand(data, file, registry, experiment)
+    return experiment
 
 
 def _agent_hierarchy(

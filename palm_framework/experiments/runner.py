@@ -29,12 +29,14 @@ import numpy as np
 
 from palm_framework.agent.palm import EpisodeResult, PalmAgent, PalmSettings
 from palm_framework.baselines import Agent, make_baseline
+from palm_framework.errors import RunError
 from palm_framework.experiments.config import (
     Experiment,
     ResolvedAgent,
     agent_trials,
     runnable_spec,
 )
+from palm_framework.experiments.executors import Executor
 from palm_framework.experiments.progress import Progress
 from palm_framework.experiments.resume import Finished
 from palm_framework.experiments.stats import MeanCI, mean_ci
@@ -191,6 +193,7 @@ def run_experiment(
     *,
     jobs: int | None = 1,
     resume: Finished | None = None,
+    executor: Executor | None = None,
 ) -> Path:
     """Run every agent's trials (but those ``resume`` holds), writing ``out/episodes.csv``.
 
@@ -203,8 +206,11 @@ def run_experiment(
     its rows do not depend on ``jobs``.  ``resume`` (from
     :func:`~palm_framework.experiments.resume.finished_trials`) keeps its rows and runs only
     the other trials.  With ``save_models``, each trial's models are written there as it ends.
+    An ``executor`` (:mod:`~palm_framework.experiments.executors`) runs the trials instead,
+    ``jobs`` aside.
     """
-    from palm_framework.experiments.parallel import default_jobs, registry_recipe, run_units
+    from palm_framework.experiments.executors import ProcessExecutor, TrialJob
+    from palm_framework.experiments.parallel import default_jobs, registry_recipe
 
     out.mkdir(parents=True, exist_ok=True)
     path = out / "episodes.csv"
@@ -217,9 +223,17 @@ def run_experiment(
     units = units_of(experiment)
     todo = [u for u in units if u not in resume.units]
     workers = min(default_jobs() if jobs is None else max(1, jobs), len(todo))
-    recipe = registry_recipe(registry) if workers > 1 else None
-    if recipe is None:
-        workers = min(1, workers)
+    recipe = registry_recipe(registry) if workers > 1 or (executor and todo) else None
+    if executor is not None and todo:
+        if recipe is None:
+            raise RunError(
+                f"the {executor.name} executor's workers cannot load a plugin made at run time"
+            )
+        workers = executor.slots(len(todo))
+    elif recipe is None:
+        workers, executor = min(1, workers), None
+    else:
+        executor = ProcessExecutor(workers)
     save_models = save_models.resolve() if save_models is not None else None
     agents = {a.spec.label: a for a in experiment.agents}
     if progress is not None:
@@ -234,19 +248,10 @@ def run_experiment(
                 if progress is not None:
                     progress.trial_done(*unit, rows)
 
-            if recipe is not None:
+            if executor is not None and todo:
                 on_episode = progress.episode if progress is not None else None
-                spec = runnable_spec(experiment)
-                run_units(
-                    spec,
-                    experiment.source,
-                    recipe,
-                    todo,
-                    workers,
-                    trial_done,
-                    on_episode=on_episode,
-                    save_models=save_models,
-                )
+                job = TrialJob(runnable_spec(experiment), experiment.source, recipe, save_models)
+                executor.run(job, todo, trial_done, on_episode)
             else:
                 for label, trial in todo:
                     rows = []
