@@ -1,11 +1,12 @@
 """Argument bindings of a task-graph call, found over every call in the demonstrations.
 
 A child's object parameter binds to a parameter of the caller holding the same object in
-every call, else to a loop variable over its class.  A value parameter binds to the
-expression of its type that equals the value at the call in the most calls, among the
+every call, else to a loop variable over its class.  A value parameter binds to an
+expression of its type that fits at least ``ACCEPT`` of the calls (equal to the child's target
+at the call, or when the child ends if the child did not change it itself), among the
 caller's parameters and their attributes (through references: ``p.goal.x``), a loop over
-another class's objects, a singleton's attributes, and a constant.  A loop's ``when`` keeps
-the looped object's boolean attributes that held at every call.
+another class's objects and a singleton's attributes; failing that, the call is weak.  A
+loop's ``when`` keeps the looped object's boolean attributes that held at every call.
 """
 
 from __future__ import annotations
@@ -13,11 +14,15 @@ from __future__ import annotations
 from collections.abc import Callable, Mapping, Sequence
 from typing import Any
 
+from palm_framework.discovery.action_models import ActionModels, is_random
 from palm_framework.discovery.decompose import Segment
 from palm_framework.discovery.goals import Static, loop_variable
 from palm_framework.discovery.instances import Instance, Role
 from palm_framework.discovery.variables import Vocabulary, same_value, static_value
 from palm_framework.state import State
+
+#: The share of calls an expression of the scope must fit to be a binding.
+ACCEPT = 0.9
 
 
 def fits(attribute_type: str, kind: str) -> bool:
@@ -39,6 +44,7 @@ class CallScope:
     def __init__(
         self,
         vocab: Vocabulary,
+        models: ActionModels,
         value_type: Callable[[str, str], str],
         constant_attrs: set[tuple[str, str]],
         role_params: Mapping[Role, str],
@@ -46,18 +52,36 @@ class CallScope:
         records: Sequence[tuple[Instance, Segment]],
     ) -> None:
         self.vocab = vocab
+        self.models = models
         self.value_type = value_type
         self.constant_attrs = constant_attrs
         self.role_params = role_params
         self.value_params = value_params
         self.records = records
         self.loops: dict[str, str] = {}
+        #: set when some value fits no expression of the scope in enough of the calls
+        self.weak = False
+        self._at_end = False
         #: loop variable -> the object it stood for in each record
         self.loop_objects: dict[str, list[str | None]] = {}
 
     def _state(self, i: int) -> State:
+        """The state at call ``i``, or where the child ended while ``_at_end`` is set."""
         inst, child = self.records[i]
-        return inst.episode.traj.states[child.start]
+        return inst.episode.traj.states[child.end if self._at_end else child.start]
+
+    def _moved_by_child(self, i: int, var: tuple[str, str]) -> bool:
+        """Whether a step of the child, not chance, changed ``var`` (a fickle goal's change
+        is chance; the taxi's position, and a rider's, are the child's doing)."""
+        inst, child = self.records[i]
+        traj = inst.episode.traj
+        if var[0] not in traj.states[0].layout.object_class:
+            return False
+        return any(
+            var in traj.changes[t]
+            and not is_random(self.models, traj.actions[t], var, traj.states[t])
+            for t in range(child.start, child.end)
+        )
 
     def _static(self, i: int) -> Static:
         return self.records[i][0].episode.static
@@ -90,24 +114,37 @@ class CallScope:
         return var
 
     def bind_value(self, values: Sequence[Any], kind: str, attr: str) -> str:
-        """The candidate expression equal to the value in the most records.
+        """The expression of the caller's scope that equals the child's target.
 
-        An expression over the scope's objects wins over a constant once it matches at least
-        half of the calls (a fickle passenger's goal may have changed since the call, and a
-        constant that fits a few demonstrations, every ride going to R, generalises worse);
-        among those, one that ends in the same attribute (``y`` from ``p.goal.y`` for
-        ``taxi.y == y``) comes first, then the most matches.
+        A candidate fits a call when it equals the target at the call or when the child
+        ends (a fickle passenger's goal may change during the ride).  An expression over
+        the scope is accepted when it fits at least ``ACCEPT`` of the calls; among those,
+        one ending in the same attribute (``y`` from ``p.goal.y`` for ``taxi.y == y``) comes
+        first, then the most fits at the call.  When none is accepted the best candidate
+        stands, a constant included, and the call is marked weak (the lifter then inlines
+        the child: a constant that fitted a few demonstrations, or a coincidence such as
+        ``y = block.x``, would send it to the wrong place on a new task).
         """
+        n = len(values)
+        at_call = list(self._candidates(values, kind))
+        self._at_end = True
+        at_end = list(self._candidates(values, kind))
+        self._at_end = False
         ranked = []
-        for rank, (text, loop_cls, per_record, fixed) in enumerate(self._candidates(values, kind)):
-            score = sum(per_record[i] is not None for i in range(len(values)))
+        for rank, ((text, loop_cls, call, fixed), (_, _, end, _)) in enumerate(
+            zip(at_call, at_end, strict=True)
+        ):
+            fits = [c if c is not None else e for c, e in zip(call, end, strict=True)]
+            either = sum(f is not None for f in fits)
+            score = sum(c is not None for c in call)
             named = text.rsplit(".", 1)[-1] == attr
-            ranked.append((score, -rank, named, fixed, text, loop_cls, per_record))
-        scope = [c for c in ranked if not c[3] and 2 * c[0] >= len(values)]
+            ranked.append((score, -rank, named, fixed, text, loop_cls, fits, either))
+        scope = [c for c in ranked if not c[3] and c[7] >= ACCEPT * n]
         if scope:
-            chosen = max(scope, key=lambda c: (c[2], c[0], c[1]))
+            chosen = max(scope, key=lambda c: (c[2], c[0], c[7], c[1]))
         else:
-            chosen = max(ranked, key=lambda c: (c[0], c[1]))
+            chosen = max(ranked, key=lambda c: (c[0], c[7], c[1]))
+            self.weak = True
         best = (chosen[0], chosen[1], chosen[4], chosen[5], chosen[6])
         assert best is not None
         _, _, text, loop_cls, per_record = best
@@ -189,6 +226,8 @@ class CallScope:
         if obj is None:
             return None
         state, static = self._state(i), self._static(i)
+        if self._at_end and self._moved_by_child(i, (obj, path[0])):
+            return None  # the child's own doing: equal to its target by construction
         current: Any = obj
         for attr in path:
             if current in state.layout.object_class:

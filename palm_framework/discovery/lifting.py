@@ -8,11 +8,11 @@ its goal and action fit (a pickup where the taxi already stood on the passenger 
 
 Each group becomes a task-graph node.  Objects in its goal become object parameters; goal
 values that differ between segments become value parameters (``taxi.x == x``).  Each call of
-a child binds the child's parameters from the caller's scope, with the expression that
-matches the value in the most calls (``x = p.x`` inside ``get(p)``, ``x = p.goal.x`` at the
-root, looping over passengers); a loop's ``when`` keeps the looped object's boolean attributes
-that held at every call.  Relevant variables close the goal's variables under the action
-models: whatever the steps inside a segment check for their effect on a relevant variable.
+a child binds the child's parameters from the caller's scope (:mod:`.bindings`: ``x = p.x``
+inside ``get(p)``, ``x = p.goal.x`` at the root, looping over passengers); a call whose
+arguments fit nothing in the scope is inlined into its caller, and the graph lifted again.
+Relevant variables close the goal's variables under the action models: whatever the steps
+inside a segment check for their effect on a relevant variable.
 """
 
 from __future__ import annotations
@@ -75,6 +75,8 @@ class Lifter:
         self.gamma = gamma
         self.groups: list[Group] = []
         self.group_of: dict[int, Group] = {}  # id(segment) -> group
+        #: calls found weak while building nodes: (the callers' instances, the child)
+        self._weak: list[tuple[list[Instance], Group]] = []
         self._constant_attrs = self._attributes_constant_everywhere()
 
     # ----------------------------------------------------------------- grouping
@@ -84,10 +86,16 @@ class Lifter:
         self._absorb_subsets()
         self._wrap_pieces()
         self._inline_cycles()
-        self._name_groups()
-        nodes: dict[str, Node] = {"root": self._root_node()}
-        for group in self.groups:
-            nodes[group.name] = self._node(group)
+        for _ in range(sum(len(g.instances) for g in self.groups) + 1):  # each pass inlines
+            self._weak = []
+            self._name_groups()
+            nodes: dict[str, Node] = {"root": self._root_node()}
+            for group in self.groups:
+                nodes[group.name] = self._node(group)
+            if not self._weak:
+                break
+            self._inline_weak_calls()
+        nodes = _reachable(nodes, "root")
         description = f"Learned from {len(self.episodes)} demonstrations (Phase 1, HierGen-style)."
         return TaskGraph(self.name, self.vocab.domain.name, "root", nodes, self.gamma, description)
 
@@ -206,6 +214,15 @@ class Lifter:
         parent.children = children
         self.groups = [g for g in self.groups if g.instances]
 
+    def _inline_weak_calls(self) -> None:
+        """A call whose arguments fit nothing in the caller's scope (only a constant that
+        happened to fit the demonstrations) would send the child to the wrong place on a new
+        task: its segments are inlined into the caller instead, as if HierGen had not split
+        them off (on Cleanup this flattens what it cannot lift)."""
+        for parents, child in self._weak:
+            for inst in parents:
+                self._inline_children(inst.segment, id(child))
+
     def _host_for_piece(self, ep: Episode, seg: Segment) -> Group | None:
         state = ep.traj.states[seg.start]
         roles = roles_of(seg.goal, state, self.vocab)
@@ -250,6 +267,7 @@ class Lifter:
 
     def _lift_goal(self, group: Group) -> None:
         """Object roles become parameters, varying goal values value parameters."""
+        group.params, group.role_params, group.value_params = {}, {}, {}
         taken: set[str] = set()
         for role in sorted({r for r, _ in group.signature if r[1] is not None}, key=str):
             pname = loop_variable(role[0], taken)
@@ -373,10 +391,19 @@ class Lifter:
         """One call per distinct child, its bindings found over every parent instance."""
         records: dict[str, list[tuple[Instance, Segment]]] = {}
         for inst in parents:
-            for child in inst.segment.children:
+            # a one-step piece that joined a group is a call of its own primitive
+            for child in inst.segment.children or [inst.segment]:
                 key = self._child_key(inst.episode, child)
+                if child is inst.segment:
+                    key = inst.episode.traj.actions[child.start].name
                 records.setdefault(key, []).append((inst, child))
-        calls = [self._call(key, recs, role_params, value_params) for key, recs in records.items()]
+        calls = []
+        for key, recs in records.items():
+            call, weak = self._call(key, recs, role_params, value_params)
+            calls.append(call)
+            group = next((g for g in self.groups if g.name == key), None)
+            if weak and group is not None:
+                self._weak.append(([inst for inst, _ in recs], group))
         if parents and all(inst.segment.leaf for inst in parents):
             calls += [Call(name) for name in self._siblings([c.task for c in calls])]
         return calls
@@ -412,10 +439,17 @@ class Lifter:
         records: Sequence[tuple[Instance, Segment]],
         role_params: Mapping[Role, str],
         value_params: Mapping[tuple[Role, str], str],
-    ) -> Call:
+    ) -> tuple[Call, bool]:
+        """The call of child ``key``, and whether some argument fits nothing in the scope."""
         group = next((g for g in self.groups if g.name == key), None)
         scope = CallScope(
-            self.vocab, self._value_type, self._constant_attrs, role_params, value_params, records
+            self.vocab,
+            self.models,
+            self._value_type,
+            self._constant_attrs,
+            role_params,
+            value_params,
+            records,
         )
         call = Call(key)
         if group is None:  # a primitive: its arguments are objects
@@ -438,7 +472,7 @@ class Lifter:
                 call.args[pname] = scope.bind_value(values, self._value_type(role[0], attr), attr)
         call.loops = scope.loops
         call.when = scope.when()
-        return call
+        return call, scope.weak
 
     def _role_object(self, group: Group, child: Segment, role: Role) -> str:
         for inst in group.instances:
@@ -457,6 +491,17 @@ class Lifter:
                         bucket = seen.setdefault((cls, attr), set())
                         bucket.update(repr(state.get(n, attr)) for n in names)
         return {k for k, v in seen.items() if len(v) <= 1}
+
+
+def _reachable(nodes: dict[str, Node], root: str) -> dict[str, Node]:
+    """The nodes a call path from the root reaches, in their order."""
+    seen, stack = {root}, [root]
+    while stack:
+        for call in nodes[stack.pop()].children:
+            if call.task in nodes and call.task not in seen:
+                seen.add(call.task)
+                stack.append(call.task)
+    return {name: node for name, node in nodes.items() if name in seen}
 
 
 def _roles_covered(small: frozenset[tuple[Role, str]], big: frozenset[tuple[Role, str]]) -> bool:

@@ -254,7 +254,10 @@ def check_structure(graph: TaskGraph, primitives: Mapping[str, Any], file: str) 
                     )
                 )
     inner = graph.to_networkx().subgraph(graph.nodes)
-    for cycle in nx.simple_cycles(inner):
+    position = {name: i for i, name in enumerate(graph.nodes)}
+    for found in nx.simple_cycles(inner):
+        first = min(range(len(found)), key=lambda i: position[found[i]])
+        cycle = found[first:] + found[:first]  # from the node the file lists first
         path = " -> ".join([*cycle, cycle[0]])
         problems.append(Problem(file, f"nodes.{cycle[0]}.children", f"cycle: {path}"))
         break
