@@ -105,6 +105,19 @@ def learn_task_graph(
                 )
             ]
         )
+    if settings.models == "exact" and not all(
+        callable(getattr(t, "transitions", None)) for t in tasks if t is not None
+    ):
+        raise ProblemsError(
+            [
+                Problem(
+                    file,
+                    "",
+                    f"models 'exact' need the task's exact transitions, which domain "
+                    f"{domain.name!r} does not offer; use models 'explore'",
+                )
+            ]
+        )
     vocab = vocabulary_of(domain, [d.layout for d in demos])
     samples, labelled = _samples(demos, tasks, settings)
     models = learn_action_models(samples, vocab)
