@@ -9,7 +9,9 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import signal
 import sys
+import threading
 import time
 from collections.abc import Sequence
 from pathlib import Path
@@ -18,14 +20,38 @@ from typing import Any
 from palm_framework.errors import Problem, ProblemsError, RunError
 
 EXIT_BAD_INPUT = 2
+EXIT_TERMINATED = 143  # 128 + SIGTERM, as a shell reports a process SIGTERM ended
 DEFAULT_EXPERIMENT = "taxi-classic"
+
+
+class Terminated(KeyboardInterrupt):
+    """SIGTERM, handled as Ctrl-C is: finished trials kept, an exit status that says so."""
+
+
+def _terminate(signum: int, frame: Any) -> None:
+    raise Terminated
 
 
 def main(argv: Sequence[str] | None = None) -> int:
     parser = _parser()
     args = parser.parse_args(argv)
+    from palm_framework.limits import set_limits
+
+    bounds = set_limits(getattr(args, "max_states", None), getattr(args, "max_episodes", None))
+    on_main_thread = threading.current_thread() is threading.main_thread()
+    previous = signal.signal(signal.SIGTERM, _terminate) if on_main_thread else None
     try:
         return int(args.handler(args) or 0)
+    except Terminated:
+        print("terminated; the rows of finished episodes are kept", file=sys.stderr)
+        return EXIT_TERMINATED
+    except BrokenPipeError:  # e.g. `palm schema | head`: the reader left, nothing to say
+        sys.stderr.close()
+        return 0
+    except OSError as err:  # a full disk, a folder that became unwritable...
+        target = err.filename or "a file"
+        print(f"error: cannot write or read {target}: {err.strerror or err}", file=sys.stderr)
+        return EXIT_BAD_INPUT
     except ProblemsError as err:
         for problem in err.problems:
             print(f"error: {problem}", file=sys.stderr)
@@ -36,9 +62,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     except KeyboardInterrupt:
         print("interrupted; the rows of finished episodes are kept", file=sys.stderr)
         return 130
-    except BrokenPipeError:  # e.g. `palm schema | head`: the reader left, nothing to say
-        sys.stderr.close()
-        return 0
+    finally:
+        set_limits(bounds.states, bounds.episodes)
+        if previous is not None:
+            signal.signal(signal.SIGTERM, previous)
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -87,6 +114,12 @@ def _parser() -> argparse.ArgumentParser:
         metavar="ADDRESS",
         help="with --executor ray: the cluster to join (default: a local Ray instance)",
     )
+    run.add_argument(
+        "--force",
+        action="store_true",
+        help="run into an --out folder that holds other files (none is ever replaced)",
+    )
+    _limit_arguments(run, episodes=True)
     run.add_argument("--no-plot", action="store_true", help="do not draw plot.png at the end")
     run.add_argument(
         "--no-report",
@@ -117,6 +150,7 @@ def _parser() -> argparse.ArgumentParser:
         "validate", help="check hierarchy, experiment or demonstrations (*.jsonl) files"
     )
     validate.add_argument("files", nargs="+")
+    _limit_arguments(validate)
     validate.set_defaults(handler=_cmd_validate)
 
     schema = sub.add_parser("schema", help="print the JSON Schema of a file kind")
@@ -140,7 +174,7 @@ def _parser() -> argparse.ArgumentParser:
     play.add_argument(
         "--train", type=int, default=0, help="episodes to learn silently before the one shown"
     )
-    play.add_argument("--seed", type=int, help="override the seed")
+    play.add_argument("--seed", type=_natural, help="override the seed")
     play.add_argument("--max-steps", type=int, default=200, help="steps shown at most")
     play.add_argument(
         "--out", type=Path, metavar="FILE", help="draw the episode: FILE.gif animated, .png a sheet"
@@ -149,7 +183,8 @@ def _parser() -> argparse.ArgumentParser:
 
     optimum = sub.add_parser("optimum", help="exact optimal expected steps: flat and per hierarchy")
     optimum.add_argument("experiment", nargs="?", default=DEFAULT_EXPERIMENT)
-    optimum.add_argument("--trial", type=int, default=0, help="whose task (default 0)")
+    optimum.add_argument("--trial", type=_natural, default=0, help="whose task (default 0)")
+    _limit_arguments(optimum)
     optimum.set_defaults(handler=_cmd_optimum)
 
     demos = sub.add_parser(
@@ -157,7 +192,9 @@ def _parser() -> argparse.ArgumentParser:
     )
     demos.add_argument("experiment", help="experiment file or preset: its domain and options")
     demos.add_argument("--episodes", type=int, default=20, help="how many (default 20)")
-    demos.add_argument("--seed", type=int, default=0, help="seed of tasks, starts and episodes")
+    demos.add_argument(
+        "--seed", type=_natural, default=0, help="seed of tasks, starts and episodes"
+    )
     demos.add_argument("--out", type=Path, required=True, metavar="FILE", help="the file written")
     demos.add_argument(
         "--source",
@@ -230,7 +267,37 @@ def _task_arguments(parser: argparse.ArgumentParser) -> None:
         metavar="KEY=VALUE",
         help="a domain option (JSON value), e.g. --option passengers=2",
     )
-    parser.add_argument("--seed", type=int, default=0, help="seed of the task drawn")
+    parser.add_argument("--seed", type=_natural, default=0, help="seed of the task drawn")
+
+
+def _natural(text: str) -> int:
+    """An argparse type: an integer of at least 0 (seeds, trial numbers)."""
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected an integer, got {text!r}") from None
+    if value < 0:
+        raise argparse.ArgumentTypeError(f"must be at least 0, got {value}")
+    return value
+
+
+def _limit_arguments(parser: argparse.ArgumentParser, episodes: bool = False) -> None:
+    """``--max-states`` (and ``--max-episodes``): the bounds of palm_framework.limits."""
+    from palm_framework.limits import MAX_EPISODES, MAX_STATES
+
+    parser.add_argument(
+        "--max-states",
+        type=_natural,
+        metavar="N",
+        help=f"refuse tasks estimated to have more ground states (default {MAX_STATES:,})",
+    )
+    if episodes:
+        parser.add_argument(
+            "--max-episodes",
+            type=_natural,
+            metavar="N",
+            help=f"refuse runs of more episodes, pretraining included (default {MAX_EPISODES:,})",
+        )
 
 
 def _registry(args: argparse.Namespace) -> Any:
@@ -319,18 +386,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
 
     if is_sweep(args):
         return run_sweep(args, _registry(args), _cmd_run)
-    from palm_framework.experiments.config import agent_trials, load_notes
-    from palm_framework.experiments.parallel import default_jobs
-    from palm_framework.experiments.progress import make_progress
-    from palm_framework.experiments.resume import finished_trials
-    from palm_framework.experiments.runner import (
-        COLUMNS,
-        format_summary,
-        read_rows,
-        run_experiment,
-        summarize,
-        units_of,
-    )
+    from palm_framework.experiments.claim import claimed_run
 
     if args.jobs is not None and args.jobs < 1:
         raise ProblemsError(
@@ -340,12 +396,37 @@ def _cmd_run(args: argparse.Namespace) -> int:
     if args.resume is not None:
         experiment = _resumed_experiment(args, registry)
         out = args.resume
-        finished = finished_trials(out / "episodes.csv", experiment, COLUMNS)
     else:
         experiment = _experiment_to_run(args, registry)
         spec = experiment.spec
         out = args.out or Path("runs") / f"{spec.name}-{time.strftime('%Y%m%d-%H%M%S')}"
-        finished = None
+    with claimed_run(
+        experiment,
+        registry,
+        out,
+        resume=args.resume is not None,
+        save_models=args.save_models,
+        force=getattr(args, "force", False),
+        warn=lambda note: print(f"warning: {note}", file=sys.stderr),
+    ) as finished:
+        return _run_claimed(args, registry, experiment, out, finished)
+
+
+def _run_claimed(
+    args: argparse.Namespace, registry: Any, experiment: Any, out: Path, finished: Any
+) -> int:
+    """The run, its folders checked and held (see :func:`claimed_run`)."""
+    from palm_framework.experiments.config import agent_trials, load_notes
+    from palm_framework.experiments.parallel import default_jobs
+    from palm_framework.experiments.progress import make_progress
+    from palm_framework.experiments.runner import (
+        format_summary,
+        read_rows,
+        run_experiment,
+        summarize,
+        units_of,
+    )
+
     for note in load_notes(experiment):
         print(f"warning: {note}", file=sys.stderr)
     executor = _executor(args)
@@ -383,6 +464,9 @@ def _cmd_run(args: argparse.Namespace) -> int:
             resume=finished,
             executor=executor,
         )
+    except Terminated:
+        print(f"terminated; {_kept(out)}", file=sys.stderr)
+        return EXIT_TERMINATED
     except KeyboardInterrupt:
         print(f"interrupted; {_kept(out)}", file=sys.stderr)
         return 130
@@ -517,7 +601,7 @@ def _write_results(folder: Path, plot: bool) -> list[str]:
 
 def _cmd_validate(args: argparse.Namespace) -> int:
     from palm_framework.discovery.demos import is_demonstrations_file, read_demonstrations
-    from palm_framework.experiments.config import check_experiment
+    from palm_framework.experiments.config import check_experiment, load_notes
     from palm_framework.hierarchy.loader import check_hierarchy, read_json
 
     registry = _registry(args)
@@ -532,11 +616,13 @@ def _cmd_validate(args: argparse.Namespace) -> int:
                 continue
             data = read_json(Path(name))
             if isinstance(data, dict) and "agents" in data:
-                check_experiment(data, name, registry)
+                notes = load_notes(check_experiment(data, name, registry))
                 kind = "experiment"
             else:
-                check_hierarchy(data, name, registry)
+                notes = check_hierarchy(data, name, registry).notes
                 kind = "hierarchy"
+            for note in notes:
+                print(f"warning: {note}", file=sys.stderr)
             print(f"ok: {name} ({kind})")
         except ProblemsError as err:
             failed = True
@@ -589,6 +675,11 @@ def _option_values(options: list[str]) -> dict[str, Any]:
             values[key] = json.loads(raw)
         except json.JSONDecodeError:
             values[key] = raw
+    from palm_framework.hierarchy.loader import MAX_MAGNITUDE, number_problems
+
+    problems = number_problems(values, "command line", ["--option"], MAX_MAGNITUDE)
+    if problems:
+        raise ProblemsError(problems)
     return values
 
 
@@ -732,10 +823,23 @@ def _cmd_optimum(args: argparse.Namespace) -> int:
 
     registry = _registry(args)
     experiment = load_experiment(args.experiment, registry)
+    _check_states(experiment, args.trial)
     task = trial_task(experiment, args.trial)
     hierarchies = {a.spec.label: a.hierarchy for a in experiment.agents if a.hierarchy is not None}
     print(optimum_report(hierarchies, task))
     return 0
+
+
+def _check_states(experiment: Any, trial: int) -> None:
+    """Refuse, before building it, a task estimated past ``--max-states`` ground states."""
+    from palm_framework.limits import too_many_states
+    from palm_framework.protocols import EstimatesStates
+
+    if isinstance(experiment.domain, EstimatesStates):
+        estimate = experiment.domain.estimated_states(experiment.options)
+        refused = too_many_states(estimate, f"the task of trial {trial} has")
+        if refused is not None:
+            raise ProblemsError([Problem(experiment.source, "options", refused)])
 
 
 if __name__ == "__main__":

@@ -53,6 +53,10 @@ class ProblemsError(Exception):
         self.problems = list(problems)
         super().__init__("\n".join(str(p) for p in self.problems))
 
+    def __reduce__(self) -> tuple[type, tuple[list[Problem]]]:
+        # A worker process hands errors back pickled: keep the problems, not the text.
+        return (type(self), (self.problems,))
+
 
 def json_path(parts: Iterable[object]) -> str:
     """``("subtasks", "get", "children", 1, "when")`` -> ``subtasks.get.children[1].when``."""

@@ -125,8 +125,24 @@ class RendersRGB(Protocol):
 
 
 @runtime_checkable
+class EstimatesStates(Protocol):
+    """An optional capability of a :class:`Domain`: how many ground states a task drawn with
+    some options has, at most, computed from the options alone.
+
+    Commands that enumerate states (``palm optimum``) ask for it with
+    ``isinstance(domain, EstimatesStates)`` and refuse past ``--max-states`` before building
+    anything (:mod:`palm_framework.limits`).  The built-in Taxi and Cleanup domains have it.
+    """
+
+    def estimated_states(self, options: BaseModel) -> float: ...
+
+
+@runtime_checkable
 class Domain(Protocol):
-    """A family of tasks: object classes, primitives, helpers, and a task sampler."""
+    """A family of tasks: object classes, primitives, helpers, and a task sampler.
+
+    Optional capability: estimating a task's size before building it (:class:`EstimatesStates`).
+    """
 
     name: str
     Options: ClassVar[type[BaseModel]]

@@ -17,6 +17,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from palm_framework.domains.taxi import LAYOUTS, TaxiDomain, TaxiOptions, TaxiTask
+from palm_framework.errors import RunError
 from palm_framework.hierarchy.expressions import (
     MAX_DEPTH,
     MAX_LENGTH,
@@ -187,7 +188,7 @@ def test_and_or_short_circuit_what_would_fail() -> None:
     # taxi.x is 0: the right operands would divide by zero if they were evaluated.
     assert evaluate("taxi.x != 0 and 1 // taxi.x == 1") is False
     assert evaluate("taxi.x == 0 or 1 // taxi.x == 1") is True
-    with pytest.raises(ZeroDivisionError):
+    with pytest.raises(RunError, match="ZeroDivisionError"):  # issue 13: a clean error
         evaluate("taxi.x == 0 and 1 // taxi.x == 1")
 
 
@@ -566,7 +567,7 @@ def test_arithmetic_on_strings_is_refused_when_bound_and_when_run() -> None:
     expr = parse("(1 if taxi.x == 0 else 'x') * 999999999999", SCOPE).bind(task, ENV)
     s = task.initial_state()
     assert expr(s) == 999999999999
-    with pytest.raises(TypeError, match="'\\*' works on numbers, got 'x' and 999999999999"):
+    with pytest.raises(RunError, match="'\\*' works on numbers, got 'x' and 999999999999"):
         expr(s.replace([("taxi", "x", 1)]))
 
 

@@ -25,6 +25,7 @@ from pydantic import BaseModel, ConfigDict, Field, model_validator
 
 from palm_framework.errors import RunError
 from palm_framework.hookspecs import Register, hookimpl
+from palm_framework.limits import too_many_states
 from palm_framework.protocols import ClassSpec, HelperSpec, PrimitiveSpec
 from palm_framework.state import Action, State, StateLayout
 
@@ -68,6 +69,14 @@ class CleanupOptions(BaseModel):
     def _fits(self) -> CleanupOptions:
         if self.targets > self.blocks:
             raise ValueError(f"targets ({self.targets}) exceeds blocks ({self.blocks})")
+        # Laying the grid out costs memory per cell: refuse a grid past the state limit
+        # (the agent's cells alone are states) before building it.
+        cells = self.width * self.height
+        refused = too_many_states(
+            cells, f"the grid has {self.width} x {self.height} = {cells} cells, so"
+        )
+        if refused is not None:
+            raise ValueError(refused)
         rooms = len(_room_bounds(self.layout, self.width, self.height))
         cells = len(FloorPlan.of(self.layout, self.width, self.height, ["gray"] * rooms).open_cells)
         if self.blocks + 1 > cells:
@@ -502,6 +511,17 @@ class CleanupDomain:
         "faced_x": HelperSpec("faced_x", (), doc="x of the cell the agent faces.", returns="int"),
         "faced_y": HelperSpec("faced_y", (), doc="y of the cell the agent faces.", returns="int"),
     }
+
+    def estimated_states(self, options: BaseModel) -> float:
+        """At most: the agent's cells x directions x a cell per block (shapes and colors are
+        fixed per task)."""
+        opts = (
+            options
+            if isinstance(options, CleanupOptions)
+            else CleanupOptions.model_validate(options)
+        )
+        cells = float(opts.width * opts.height)
+        return cells ** (opts.blocks + 1) * len(DIRECTIONS)
 
     def sample_task(self, options: BaseModel, rng: np.random.Generator) -> CleanupTask:
         """Draw room colors, the agent and the blocks from ``rng``; redraw until valid."""

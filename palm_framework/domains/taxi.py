@@ -635,6 +635,20 @@ class TaxiDomain:
         ),
     }
 
+    def estimated_states(self, options: BaseModel) -> float:
+        """At most: taxi cells x (a depot or the taxi, and a goal depot) per passenger, x the
+        fuel levels where there is a tank (a float: 20 passengers give about 2.6e27)."""
+        opts = options if isinstance(options, TaxiOptions) else TaxiOptions.model_validate(options)
+        grid = LAYOUTS[opts.layout]
+        depots = len(grid.depots)
+        fuel = getattr(opts, "fuel", None)
+        levels = fuel + 1 if isinstance(fuel, int) else 1
+        return (
+            float(grid.width * grid.height)
+            * float((depots + 1) * depots) ** opts.passengers
+            * levels
+        )
+
     def sample_task(self, options: BaseModel, rng: np.random.Generator) -> TaxiTask:
         """A task of the chosen layout; random passengers come from ``rng`` alone."""
         opts = options if isinstance(options, TaxiOptions) else TaxiOptions.model_validate(options)

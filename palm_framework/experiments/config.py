@@ -8,17 +8,27 @@ validates the domain options, so a run never starts on a bad file.
 from __future__ import annotations
 
 import copy
+import re
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Annotated, Any
 
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
+from pydantic import (
+    AfterValidator,
+    BaseModel,
+    ConfigDict,
+    Field,
+    ValidationError,
+    model_validator,
+)
 
 from palm_framework.baselines import KINDS, SETTINGS, USES_HIERARCHY, resolved_settings
 from palm_framework.errors import Problem, ProblemsError, json_path, problems_from_validation
 from palm_framework.hierarchy.loader import (
+    MAX_MAGNITUDE,
     Hierarchy,
     check_hierarchy,
+    number_problems,
     read_json,
     resolve_hierarchy_path,
 )
@@ -31,6 +41,20 @@ PRESET_FOLDER = Path(__file__).resolve().parent / "presets"
 
 class _Strict(BaseModel):
     model_config = ConfigDict(extra="forbid", populate_by_name=True)
+
+
+#: Agent labels and experiment names become folder and file names: a letter, digit or _
+#: first, then letters, digits and ``._+-``; never a path.
+SAFE_NAME = re.compile(r"[A-Za-z0-9_][A-Za-z0-9._+-]{0,99}")
+
+
+def _safe_name(value: str) -> str:
+    if not SAFE_NAME.fullmatch(value):
+        raise ValueError(
+            "must be 1 to 100 of the characters A-Z a-z 0-9 . _ + - (not starting with . + "
+            "or -): it names folders and files of the run"
+        )
+    return value
 
 
 class SubtaskOverride(_Strict):
@@ -84,7 +108,9 @@ class Pretrain(_Strict):
 class AgentSpec(_Strict):
     """One agent of an experiment: a label for the results and a hierarchy to run."""
 
-    label: str = Field(description="Name of the agent in episodes.csv and the summary.")
+    label: Annotated[str, AfterValidator(_safe_name)] = Field(
+        description="Name of the agent in episodes.csv and the summary."
+    )
     kind: str = Field(
         "palm",
         description="The kind of agent: 'palm' runs PALM Phase 3; the baselines are "
@@ -126,7 +152,7 @@ class ExperimentSpec(_Strict):
     """A set of agents run on tasks of one domain, trial after trial."""
 
     schema_: str | None = Field(None, alias="$schema")
-    name: str
+    name: Annotated[str, AfterValidator(_safe_name)]
     description: str = ""
     domain: str = Field(description="Registered domain name, as listed by `palm plugins`.")
     options: dict[str, Any] = Field(default_factory=dict, description="The domain's options.")
@@ -251,6 +277,7 @@ def check_experiment(
     options = None
     try:
         options = domain.Options.model_validate(spec.options)
+        problems.extend(number_problems(spec.options, file, ["options"], MAX_MAGNITUDE))
     except ValidationError as err:
         problems.extend(
             problems_from_validation(
@@ -526,8 +553,15 @@ def m_differences(records: list[ModelRecord], hierarchy: Hierarchy) -> list[Prob
 
 
 def load_notes(experiment: Experiment) -> list[Problem]:
-    """What loading every agent's models dropped or warns of, each note once."""
-    return _unique([note for agent in experiment.agents for note in agent.load_notes])
+    """What loading every agent's models dropped or warns of, and what its hierarchy warns
+    of, each note once."""
+    return _unique(
+        [
+            note
+            for agent in experiment.agents
+            for note in [*(agent.hierarchy.notes if agent.hierarchy else []), *agent.load_notes]
+        ]
+    )
 
 
 def attach_models(experiment: Experiment, load: LoadModels, file: str, where: str) -> None:

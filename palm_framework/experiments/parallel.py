@@ -15,12 +15,14 @@ message, not one traceback per process.
 from __future__ import annotations
 
 import contextlib
+import ctypes
 import importlib
 import inspect
 import multiprocessing
 import os
 import queue
 import signal
+import threading
 import time
 import types
 from collections.abc import Callable, Sequence
@@ -136,6 +138,7 @@ def _init_worker(
     """Rebuild the registry and the experiment once per process; errors wait for a trial,
     where they reach the parent as a RunError rather than a broken pool."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+    _watch_parent()
     from palm_framework.experiments.config import check_experiment
 
     _STATE.update(reports=reports, save_models=Path(save_models) if save_models else None)
@@ -148,6 +151,36 @@ def _init_worker(
         _STATE["error"] = f"{type(err).__name__}: {err}"
     else:
         _STATE.update(registry=registry, experiment=experiment)
+
+
+#: prctl's option asking the kernel to signal a process when its parent dies (Linux).
+_PR_SET_PDEATHSIG = 1
+#: How often (seconds) a worker checks that the main process is still its parent.
+WATCH_INTERVAL = 0.25
+
+
+def _watch_parent() -> None:
+    """End this worker as soon as the main process is gone, however it ended.
+
+    A main process killed with SIGKILL cannot end its workers, and orphans would run their
+    trials on for nothing.  On Linux the kernel kills the worker at once (prctl's
+    PDEATHSIG); everywhere, a daemon thread sees the parent change within WATCH_INTERVAL.
+    """
+    parent = multiprocessing.parent_process()
+    expected = parent.pid if parent is not None else os.getppid()
+    with contextlib.suppress(Exception):  # no prctl (not Linux): the thread suffices
+        libc = ctypes.CDLL(None, use_errno=True)
+        libc.prctl(_PR_SET_PDEATHSIG, signal.SIGKILL, 0, 0, 0)
+    if os.getppid() != expected:  # gone before the prctl took effect
+        os._exit(1)
+
+    def watch() -> None:
+        while True:
+            time.sleep(WATCH_INTERVAL)
+            if os.getppid() != expected:
+                os._exit(1)
+
+    threading.Thread(target=watch, name="palm-parent-watch", daemon=True).start()
 
 
 def _run_unit(label: str, trial: int) -> list[Row]:

@@ -10,11 +10,18 @@ from __future__ import annotations
 
 import csv
 import io
+from collections.abc import Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 
 from palm_framework.errors import Problem, ProblemsError
 from palm_framework.experiments.config import Experiment, agent_trials
+from palm_framework.hierarchy.loader import read_bytes
+
+#: Bounds of an episodes.csv's header and of one of its rows, in bytes (a label is at most
+#: 100 characters; the numbers take well under 100 more).
+HEADER_BYTES = 4096
+ROW_BYTES = 256
 
 Unit = tuple[str, int]
 
@@ -31,29 +38,50 @@ class Finished:
 def finished_trials(path: Path, experiment: Experiment, columns: tuple[str, ...]) -> Finished:
     """The complete trials in ``path`` (none if it does not exist); ProblemsError if it is
     not an episodes.csv with ``columns``."""
-    if not path.exists():
+    if not path.exists() and not path.is_symlink():
         return Finished()
-    text = path.read_text(encoding="utf-8")
-    if text and not text.endswith("\n"):
-        text = text[: text.rfind("\n") + 1]  # a line cut mid-write
-    reader = csv.DictReader(io.StringIO(text, newline=""))
-    if reader.fieldnames is not None and tuple(reader.fieldnames) != columns:
+    labels = [a.spec.label for a in experiment.agents]
+    trials = {a.spec.label: agent_trials(experiment, a) for a in experiment.agents}
+    episodes = experiment.spec.episodes
+    # No row of this experiment is longer than ROW_BYTES: a larger file is not its own.
+    limit = HEADER_BYTES + ROW_BYTES * episodes * sum(trials.values())
+    raw = read_bytes(path, limit)
+    try:
+        text = raw.decode("utf-8")
+    except UnicodeDecodeError as err:
         raise ProblemsError(
             [
                 Problem(
                     str(path),
                     "",
-                    "not the episodes.csv of a palm run: its columns are "
-                    f"{', '.join(reader.fieldnames)}; expected {', '.join(columns)}",
+                    f"not UTF-8 text (bad byte at offset {err.start}): "
+                    "not the episodes.csv of a palm run",
+                )
+            ]
+        ) from None
+    if text and not text.endswith("\n"):
+        text = text[: text.rfind("\n") + 1]  # a line cut mid-write
+    reader = csv.DictReader(io.StringIO(text, newline=""))
+    try:
+        header = reader.fieldnames
+    except csv.Error:
+        header = []
+    if header is not None and tuple(header) != columns:
+        # Its first line is not shown: the file may not be the user's (a symlink to one).
+        raise ProblemsError(
+            [
+                Problem(
+                    str(path),
+                    "",
+                    "not the episodes.csv of a palm run: its first line is not the header "
+                    f"{','.join(columns)}",
                 )
             ]
         )
-    labels = [a.spec.label for a in experiment.agents]
-    trials = {a.spec.label: agent_trials(experiment, a) for a in experiment.agents}
-    episodes = experiment.spec.episodes
     groups: dict[Unit, list[dict[str, str]]] = {}
     total = 0
-    for row in reader:
+    rows_read = _rows(reader, path)
+    for row in rows_read:
         total += 1
         try:
             unit = (row["agent"], int(row["trial"]))
@@ -75,3 +103,13 @@ def finished_trials(path: Path, experiment: Experiment, columns: tuple[str, ...]
     order = sorted(kept, key=lambda u: (labels.index(u[0]), u[1]))
     rows = [r for unit in order for r in kept[unit]]
     return Finished(rows, set(kept), total - len(rows))
+
+
+def _rows(reader: csv.DictReader, path: Path) -> Iterator[dict[str, str]]:
+    """The reader's rows; a line the csv module cannot parse ends them as a problem."""
+    try:
+        yield from reader
+    except csv.Error as err:
+        raise ProblemsError(
+            [Problem(str(path), f"line {reader.line_num}", f"not CSV: {err}")]
+        ) from None

@@ -7,12 +7,17 @@ hierarchies or plugins that made it have changed or gone.
 from __future__ import annotations
 
 import csv
+import io
 import json
+import math
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from palm_framework.errors import Problem, ProblemsError
+from palm_framework.errors import Problem, ProblemsError, shown_text
+from palm_framework.experiments.resume import HEADER_BYTES, ROW_BYTES
+from palm_framework.hierarchy.loader import read_bytes
+from palm_framework.limits import current
 
 
 @dataclass(frozen=True)
@@ -42,10 +47,13 @@ def experiment_json(folder: Path, flag: str = "") -> dict[str, Any]:
                 )
             ]
         )
+    raw = read_bytes(path, 1 << 24)
     try:
-        data = json.loads(path.read_text(encoding="utf-8"))
-    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as err:
-        raise ProblemsError([Problem(str(path), "", f"cannot read it: {err}")]) from None
+        data = json.loads(raw.decode("utf-8"))
+    except (UnicodeDecodeError, ValueError, RecursionError) as err:
+        # The reason only, never the text: the file may not be the user's (a symlink).
+        reason = err.msg if isinstance(err, json.JSONDecodeError) else type(err).__name__
+        raise ProblemsError([Problem(str(path), "", f"cannot read it: {reason}")]) from None
     if not isinstance(data, dict):
         raise ProblemsError([Problem(str(path), "", "expected a JSON object")])
     return data
@@ -57,8 +65,7 @@ def read_run(folder: Path) -> RunFolder:
     path = folder / "episodes.csv"
     if not path.is_file():
         raise ProblemsError([Problem(str(folder), "", "no episodes.csv: the run wrote no rows")])
-    with path.open(newline="", encoding="utf-8") as handle:
-        rows = [r for r in csv.DictReader(handle) if None not in r.values()]
+    rows = _checked_rows(path)
     if not rows:
         raise ProblemsError([Problem(str(path), "", "no episodes in it")])
     agents = data.get("agents") if isinstance(data.get("agents"), list) else []
@@ -70,10 +77,73 @@ def read_run(folder: Path) -> RunFolder:
         str(data.get("name", folder.name)),
         str(data.get("domain", "")),
         [label for label in labels if label in present],
-        int(data.get("episodes", 0) or 0),
-        int(data.get("summary_episodes", 50) or 50),
+        _count(data.get("episodes"), 0),
+        _count(data.get("summary_episodes"), 50) or 50,
         rows,
     )
+
+
+def _count(value: object, default: int) -> int:
+    """A count experiment.json holds, or ``default`` if it holds something else."""
+    if isinstance(value, int) and not isinstance(value, bool) and value >= 0:
+        return value
+    return default
+
+
+#: The columns plots and summaries read, and how each cell must parse.
+NUMBERS = {"trial": int, "episode": int, "steps": float, "reward": float, "seconds": float}
+
+
+def _checked_rows(path: Path) -> list[dict[str, str]]:
+    """episodes.csv's complete rows; a cell that is not a number where one belongs is a
+    problem naming its line and column (rows cut short by a kill are left out)."""
+    limit = HEADER_BYTES + ROW_BYTES * current().episodes
+    try:
+        text = read_bytes(path, limit).decode("utf-8")
+    except UnicodeDecodeError as err:
+        raise ProblemsError(
+            [Problem(str(path), "", f"not UTF-8 text (bad byte at offset {err.start})")]
+        ) from None
+    reader = csv.DictReader(io.StringIO(text, newline=""))
+    try:
+        missing = [c for c in ("agent", *NUMBERS) if c not in (reader.fieldnames or ())]
+        if missing:
+            raise ProblemsError(
+                [
+                    Problem(
+                        str(path),
+                        "line 1",
+                        "not the episodes.csv of a palm run: no column " + ", ".join(missing),
+                    )
+                ]
+            )
+        rows = []
+        for row in reader:
+            if None in row.values() or None in row:
+                continue
+            for column, kind in NUMBERS.items():
+                try:
+                    ok = math.isfinite(kind(row[column]))
+                except ValueError:
+                    ok = False
+                if not ok:
+                    raise ProblemsError(
+                        [
+                            Problem(
+                                str(path),
+                                f"line {reader.line_num}",
+                                f"column {column}: expected "
+                                f"{'an integer' if kind is int else 'a finite number'}",
+                                shown_text(row[column]),
+                            )
+                        ]
+                    )
+            rows.append(row)
+    except csv.Error as err:
+        raise ProblemsError(
+            [Problem(str(path), f"line {reader.line_num}", f"not CSV: {err}")]
+        ) from None
+    return rows
 
 
 def by_trial(rows: list[dict[str, str]], agent: str) -> list[list[dict[str, str]]]:

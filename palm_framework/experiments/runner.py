@@ -16,9 +16,11 @@ computed exactly (``given_models``).
 
 from __future__ import annotations
 
+import contextlib
 import csv
 import json
 import os
+import shutil
 import zlib
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass
@@ -37,11 +39,13 @@ from palm_framework.experiments.config import (
     runnable_spec,
 )
 from palm_framework.experiments.executors import Executor
+from palm_framework.experiments.folder_lock import hold
+from palm_framework.experiments.inputs import inputs_of, write_inputs
 from palm_framework.experiments.progress import Progress
 from palm_framework.experiments.resume import Finished
 from palm_framework.experiments.stats import MeanCI, mean_ci
 from palm_framework.protocols import Task
-from palm_framework.transfer.store import ModelRecord, export_model, install
+from palm_framework.transfer.store import ModelRecord, export_model, install, task_problems
 from palm_framework.transfer.store import save_models as save
 
 COLUMNS = (
@@ -94,6 +98,9 @@ def make_agent(
     palm = PalmAgent(
         agent.hierarchy, task, registry, np.random.SeedSequence([seed, trial, 2, key]), settings
     )
+    strangers = task_problems(agent.loaded, agent.hierarchy, task)
+    if strangers:
+        raise RunError(f"trial {trial}: " + "; ".join(str(p) for p in strangers))
     for record in [*agent.loaded, *pretrained_models(experiment, agent, trial, registry)]:
         install(palm, record)
     return palm, env_rng
@@ -168,12 +175,24 @@ def run_trial(
             "reached_goal": int(result.reached_goal),
         }
     if save_models is not None:
-        save(palm, model_folder(save_models, agent.spec.label, trial))
+        # Written beside, then renamed: a kill leaves a trial's models whole or absent.
+        final = model_folder(save_models, agent.spec.label, trial)
+        partial = final.with_name(final.name + ".partial")
+        shutil.rmtree(partial, ignore_errors=True)
+        save(palm, partial)
+        try:
+            os.replace(partial, final)
+        except OSError as err:
+            raise RunError(f"cannot write the models of trial {trial} to {final}: {err}") from None
 
 
 def model_folder(root: Path, label: str, trial: int) -> Path:
-    """Where ``--save-models root`` puts the models of one agent's trial."""
-    return root / label / f"trial-{trial}"
+    """Where ``--save-models root`` puts the models of one agent's trial; ValueError if a
+    label would lead outside ``root``."""
+    folder = root / label / f"trial-{trial}"
+    if folder.resolve().parent.parent != root.resolve():
+        raise ValueError(f"the models of agent {label!r} would go outside {root}")
+    return folder
 
 
 def units_of(experiment: Experiment) -> list[tuple[str, int]]:
@@ -185,6 +204,25 @@ def units_of(experiment: Experiment) -> list[tuple[str, int]]:
 
 
 def run_experiment(
+    experiment: Experiment,
+    registry: Any,
+    out: Path,
+    progress: Progress | None = None,
+    save_models: Path | None = None,
+    **options: Any,
+) -> Path:
+    """:func:`run_locked` while this process holds ``out`` and ``save_models``
+    (:mod:`~palm_framework.experiments.folder_lock`), once the run's size is within the
+    limits (:mod:`palm_framework.limits`)."""
+    from palm_framework.experiments.claim import check_run_size
+
+    check_run_size(experiment)
+    models = hold(save_models, "--save-models") if save_models else contextlib.nullcontext()
+    with hold(out), models:
+        return run_locked(experiment, registry, out, progress, save_models, **options)
+
+
+def run_locked(
     experiment: Experiment,
     registry: Any,
     out: Path,
@@ -218,6 +256,7 @@ def run_experiment(
         (out / "experiment.json").write_text(
             json.dumps(runnable_spec(experiment), indent=2) + "\n", encoding="utf-8"
         )
+        write_inputs(out, inputs_of(experiment, registry, out))
         resume = Finished()
     write_rows(path, resume.rows)
     units = units_of(experiment)
@@ -281,11 +320,16 @@ def write_rows(path: Path, rows: list[dict[str, Any]]) -> None:
     """Write ``path`` anew with the header and ``rows``; atomically, so a kill leaves the old
     file or the new one, never half of one."""
     partial = path.with_name(path.name + ".partial")
-    with partial.open("w", newline="", encoding="utf-8") as handle:
-        writer = csv.DictWriter(handle, fieldnames=COLUMNS)
-        writer.writeheader()
-        writer.writerows(rows)
-    os.replace(partial, path)
+    try:
+        with partial.open("w", newline="", encoding="utf-8") as handle:
+            writer = csv.DictWriter(handle, fieldnames=COLUMNS)
+            writer.writeheader()
+            writer.writerows(rows)
+        os.replace(partial, path)
+    except BaseException:  # a full disk, a kill: never leave the half-written file
+        with contextlib.suppress(OSError):
+            partial.unlink()
+        raise
 
 
 def sort_rows(path: Path, labels: list[str]) -> None:

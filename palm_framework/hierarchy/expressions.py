@@ -23,6 +23,7 @@ from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from typing import Any
 
+from palm_framework.errors import RunError
 from palm_framework.protocols import ClassSpec, HelperSpec, Task
 
 Compiled = Callable[[Any], Any]
@@ -47,6 +48,17 @@ _NUMBER_TYPES = ("int", "float", "bool")
 UNCHECKED = "?"
 """The type given to a variable whose declared type is wrong (and already reported): what
 uses it is not checked further, so one mistake makes one problem, not one per use."""
+
+
+class EvaluationError(RunError):
+    """An expression that raised while a run evaluated it; ``cause`` is what it raised."""
+
+    def __init__(self, message: str, cause: str = "") -> None:
+        super().__init__(message)
+        self.cause = cause
+
+    def __reduce__(self) -> tuple[type, tuple[str, str]]:
+        return (type(self), (str(self), self.cause))
 
 
 class ExpressionError(ValueError):
@@ -92,6 +104,21 @@ class Expr:
 
     type: str = "any"
     text: str = ""
+    #: where the expression was written, for run-time errors: "FILE: JSON path (subtask S)"
+    where: str = ""
+
+    def failed(self, err: BaseException, state: Any, env: Env) -> EvaluationError:
+        """The run-time error of an evaluation that raised ``err`` (a division by a zero
+        difference, an order of mixed types...): where, what, with what, in which state."""
+        bound = ", ".join(f"{k} = {v!r}" for k, v in env.items())
+        shown = repr(state)
+        shown = shown if len(shown) <= 300 else shown[:297] + "..."
+        cause = f"{type(err).__name__}: {err}"
+        return EvaluationError(
+            f"{self.where or 'an expression'}: cannot evaluate {self.text!r}"
+            f"{' with ' + bound if bound else ''} in state {shown}: {cause}",
+            cause,
+        )
 
     def bind(self, task: Task, env: Env) -> Compiled:
         raise NotImplementedError
@@ -189,7 +216,14 @@ class AttributeOf(Expr):
             return lambda s: s.values[index]
         base = self.base.bind(task, env)
         slots = {obj: layout.index(obj, self.attr) for obj in layout.objects.get(self.cls, ())}
-        return lambda s: s.values[slots[base(s)]]
+
+        def attribute(s: Any) -> Any:
+            try:
+                return s.values[slots[base(s)]]
+            except _FAILURES as err:
+                raise self.failed(err, s, env) from None
+
+        return attribute
 
     def constant(self, task: Task, env: Env) -> tuple[bool, Any]:
         static = task.static_objects.get(self.cls)
@@ -228,6 +262,8 @@ def _numeric(op: Callable[[Any, Any], Any], symbol: str) -> Callable[[Any, Any],
 
 
 _SEQUENCES = (str, bytes, tuple, list)
+#: What evaluating our own operators can raise on values the checker could not type.
+_FAILURES = (ArithmeticError, TypeError, ValueError, LookupError, AttributeError)
 _BINARY_SYMBOLS: dict[type, str] = {
     ast.Add: "+",
     ast.Sub: "-",
@@ -275,13 +311,35 @@ class Apply(Expr):
             _const(v) if c else a.bind(task, env)
             for (c, v), a in zip(consts, self.args, strict=True)
         ]
+        # The try blocks cost nothing until something raises (Python 3.11).
         if len(parts) == 1:
             (a,) = parts
-            return lambda s: fn(a(s))
+
+            def apply1(s: Any) -> Any:
+                try:
+                    return fn(a(s))
+                except _FAILURES as err:
+                    raise self.failed(err, s, env) from None
+
+            return apply1
         if len(parts) == 2:
             a, b = parts
-            return lambda s: fn(a(s), b(s))
-        return lambda s: fn(*(p(s) for p in parts))
+
+            def apply2(s: Any) -> Any:
+                try:
+                    return fn(a(s), b(s))
+                except _FAILURES as err:
+                    raise self.failed(err, s, env) from None
+
+            return apply2
+
+        def apply(s: Any) -> Any:
+            try:
+                return fn(*(p(s) for p in parts))
+            except _FAILURES as err:
+                raise self.failed(err, s, env) from None
+
+        return apply
 
     def constant(self, task: Task, env: Env) -> tuple[bool, Any]:
         consts = [a.constant(task, env) for a in self.args]
@@ -310,16 +368,26 @@ class Chain(Expr):
         ops = self.ops
         if len(ops) == 1:
             op, (a, b) = ops[0], parts
-            return lambda s: op(a(s), b(s))
+
+            def compare(s: Any) -> Any:
+                try:
+                    return op(a(s), b(s))
+                except _FAILURES as err:
+                    raise self.failed(err, s, env) from None
+
+            return compare
 
         def chain(s: Any) -> bool:
-            left = parts[0](s)
-            for op, part in zip(ops, parts[1:], strict=True):
-                right = part(s)
-                if not op(left, right):
-                    return False
-                left = right
-            return True
+            try:
+                left = parts[0](s)
+                for op, part in zip(ops, parts[1:], strict=True):
+                    right = part(s)
+                    if not op(left, right):
+                        return False
+                    left = right
+                return True
+            except _FAILURES as err:
+                raise self.failed(err, s, env) from None
 
         return chain
 
@@ -371,13 +439,41 @@ class HelperCall(Expr):
         parts = [a.bind(task, env) for a in self.args]
         if not parts:
             return fn
+        # A helper is a plugin's code: any exception of it (not ours) becomes a RunError.
         if len(parts) == 1:
             (a,) = parts
-            return lambda s: fn(s, a(s))
+
+            def call1(s: Any) -> Any:
+                try:
+                    return fn(s, a(s))
+                except RunError:
+                    raise
+                except Exception as err:
+                    raise self.failed(err, s, env) from None
+
+            return call1
         if len(parts) == 2:
             a, b = parts
-            return lambda s: fn(s, a(s), b(s))
-        return lambda s: fn(s, *(p(s) for p in parts))
+
+            def call2(s: Any) -> Any:
+                try:
+                    return fn(s, a(s), b(s))
+                except RunError:
+                    raise
+                except Exception as err:
+                    raise self.failed(err, s, env) from None
+
+            return call2
+
+        def call(s: Any) -> Any:
+            try:
+                return fn(s, *(p(s) for p in parts))
+            except RunError:
+                raise
+            except Exception as err:
+                raise self.failed(err, s, env) from None
+
+        return call
 
 
 _REDUCERS: dict[str, Callable[[list[Any]], Any]] = {
@@ -414,10 +510,20 @@ class Quantifier(Expr):
             return lambda s: any(f(s) for f in fns)
         if all(not c for _, c in bodies):
             fns = tuple(b for b, _ in bodies)
-            return lambda s: reduce([f(s) for f in fns])
+
+            def reduced(s: Any) -> Any:
+                try:
+                    return reduce([f(s) for f in fns])
+                except _FAILURES as err:
+                    raise self.failed(err, s, env) from None
+
+            return reduced
 
         def evaluate(s: Any) -> Any:
-            return reduce([b(s) for b, conds in bodies if all(c(s) for c in conds)])
+            try:
+                return reduce([b(s) for b, conds in bodies if all(c(s) for c in conds)])
+            except _FAILURES as err:
+                raise self.failed(err, s, env) from None
 
         return evaluate
 
@@ -433,7 +539,7 @@ class Quantifier(Expr):
 # ----------------------------------------------------------------------------- parser
 
 
-def parse(text: str, scope: Scope, expect: str | None = None) -> Expr:
+def parse(text: str, scope: Scope, expect: str | None = None, where: str = "") -> Expr:
     """Parse and check ``text`` in ``scope``; raise :class:`ExpressionError` if it is bad.
 
     ``expect="bool"`` rejects expressions that are clearly not predicates (an object, a
@@ -467,7 +573,11 @@ def parse(text: str, scope: Scope, expect: str | None = None) -> Expr:
         raise ExpressionError(f"syntax error: {err.msg}", text, column) from None
     except (MemoryError, RecursionError, ValueError):
         raise ExpressionError("the expression nests too deeply", text) from None
-    expr = _Checker(text, scope, source, lead).visit(tree.body)
+    _ascii_names(tree, source, text, lead)
+    try:
+        expr = _Checker(text, scope, source, lead, where).visit(tree.body)
+    except RecursionError:
+        raise ExpressionError("the expression nests too deeply", text) from None
     if expect == "bool" and expr.type not in ("bool", "any"):
         raise ExpressionError(
             f"expected a condition (true or false), got {with_article(expr.type)}", text, lead
@@ -482,9 +592,42 @@ def with_article(kind: str) -> str:
     return f"an {kind}" if kind[:1] in "aeiou" else f"a {kind}"
 
 
+def _ascii_names(tree: ast.AST, source: str, text: str, lead: int) -> None:
+    """Refuse a non-ASCII character outside string literals: Python folds lookalikes
+    (full-width or bold-math letters) into ASCII names, so a lookalike of ``taxi`` would
+    pass as ``taxi``."""
+    if source.isascii():
+        return
+    literals = [
+        (n.col_offset, n.end_col_offset or n.col_offset)
+        for n in ast.walk(tree)
+        if isinstance(n, ast.Constant) and isinstance(n.value, str)
+    ]
+    offset = 0
+    for i, char in enumerate(source):
+        if not char.isascii() and not any(a <= offset < b for a, b in literals):
+            raise ExpressionError(
+                f"names are plain ASCII; {char!r} (U+{ord(char):04X}) is not (Python would "
+                "read a lookalike as an ASCII letter)",
+                text,
+                lead + i,
+            )
+        offset += len(char.encode("utf-8"))
+
+
+def _source(node: ast.AST, limit: int = 60) -> str:
+    """A sub-expression as messages show it: shortened, and never failing on a deep one."""
+    try:
+        text = ast.unparse(node)
+    except RecursionError:
+        return "(a deeply nested expression)"
+    return text if len(text) <= limit else text[: limit - 3] + "..."
+
+
 class _Checker:
-    def __init__(self, text: str, scope: Scope, source: str, lead: int) -> None:
+    def __init__(self, text: str, scope: Scope, source: str, lead: int, where: str = "") -> None:
         self.text = text
+        self.where = where
         self.scope = scope
         self.source_bytes = source.encode("utf-8")
         self.lead = lead
@@ -518,6 +661,7 @@ class _Checker:
                 raise self.fail(node, f"{_describe(node)} is not allowed in hierarchy expressions")
             expr = method(node)
             expr.text = self.text
+            expr.where = self.where
             if isinstance(expr, Apply | Chain) and all(
                 isinstance(e, Literal) for e in _operands(expr)
             ):
@@ -533,6 +677,8 @@ class _Checker:
             expr.bind(None, {})(None)  # type: ignore[arg-type]  # literals need no task
         except ExpressionError as err:
             raise self.fail(node, err.message) from None
+        except EvaluationError as err:
+            raise self.fail(node, f"cannot be computed: {err.cause}") from None
         except (ArithmeticError, TypeError, ValueError) as err:
             raise self.fail(node, f"cannot be computed: {err}") from None
 
@@ -586,7 +732,7 @@ class _Checker:
         if cls is None:
             raise self.fail(
                 node,
-                f"{ast.unparse(node.value)!r} is {with_article(base.type)}, not an object, "
+                f"{_source(node.value)!r} is {with_article(base.type)}, not an object, "
                 f"so it has no attribute {node.attr!r}",
                 at,
             )
@@ -628,6 +774,11 @@ class _Checker:
         symbol = _BINARY_SYMBOLS[type(node.op)]
         self.need_number(node.left, left, repr(symbol))
         self.need_number(node.right, right, repr(symbol))
+        divides = isinstance(node.op, ast.Div | ast.FloorDiv | ast.Mod)
+        if divides and not isinstance(left, Literal) and _is_zero(right):
+            raise self.fail(
+                node.right, f"{symbol!r} divides by zero: {_source(node.right)!r} is always 0"
+            )
         types = {left.type, right.type}
         if "any" in types:
             kind = "any"
@@ -640,7 +791,7 @@ class _Checker:
     def need_number(self, node: ast.AST, expr: Expr, what: str) -> None:
         if expr.type not in (*_NUMBER_TYPES, "any"):
             raise self.fail(
-                node, f"{what} works on numbers; {ast.unparse(node)!r} is {with_article(expr.type)}"
+                node, f"{what} works on numbers; {_source(node)!r} is {with_article(expr.type)}"
             )
 
     def visit_Compare(self, node: ast.Compare) -> Expr:
@@ -661,12 +812,12 @@ class _Checker:
                     raise self.fail(
                         nodes[i + 1],
                         f"'in' looks inside a tuple or a string; "
-                        f"{ast.unparse(nodes[i + 1])!r} is {with_article(right.type)}",
+                        f"{_source(nodes[i + 1])!r} is {with_article(right.type)}",
                     )
             elif not isinstance(op, ast.Eq | ast.NotEq):
                 kinds = {_kind(left.type), _kind(right.type)}
                 if "none" in kinds or ("any" not in kinds and len(kinds) > 1):
-                    a, b = ast.unparse(nodes[i]), ast.unparse(nodes[i + 1])
+                    a, b = _source(nodes[i]), _source(nodes[i + 1])
                     raise self.fail(
                         nodes[i],
                         f"cannot order {with_article(left.type)} ({a!r}) against "
@@ -733,7 +884,11 @@ class _Checker:
                 f"{name}() takes {len(helper.params)} argument(s) "
                 f"({', '.join(helper.params)}), got {len(node.args)}",
             )
-        return HelperCall(name, tuple(self.visit(a) for a in node.args), helper.returns)
+        args = tuple(self.visit(a) for a in node.args)
+        for arg, param, expr in zip(node.args, helper.params, args, strict=True):
+            if expr.type == "none":
+                raise self.fail(arg, f"{name}() cannot take None (its argument {param!r})")
+        return HelperCall(name, args, helper.returns)
 
     def visit_ListComp(self, node: ast.ListComp) -> Expr:
         return self._quantifier("tuple", node)
@@ -765,7 +920,7 @@ class _Checker:
                 hint = suggest(gen.iter.id, scope.classes) if isinstance(gen.iter, ast.Name) else ""
                 raise self.fail(
                     gen.iter,
-                    f"loops run over an object class; {ast.unparse(gen.iter)!r} is not one"
+                    f"loops run over an object class; {_source(gen.iter)!r} is not one"
                     f"{hint}; the classes are: {', '.join(scope.classes)}",
                 )
             scope = scope.with_variables({gen.target.id: gen.iter.id})
@@ -810,6 +965,18 @@ def _describe(node: ast.AST) -> str:
         "Not": "'not'",
     }
     return names.get(type(node).__name__, type(node).__name__)
+
+
+def _is_zero(expr: Expr) -> bool:
+    """Whether ``expr`` is made of literals only and its value is 0."""
+    if isinstance(expr, Literal):
+        return expr.value == 0 and expr.value is not None
+    if isinstance(expr, Apply) and all(isinstance(e, Literal) for e in expr.args):
+        try:
+            return expr.bind(None, {})(None) == 0  # type: ignore[arg-type]
+        except Exception:
+            return False
+    return False
 
 
 def _operands(expr: Apply | Chain) -> tuple[Expr, ...]:

@@ -8,8 +8,11 @@ from __future__ import annotations
 
 import json
 import keyword
+import math
+import os
+import stat
 import sys
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, NamedTuple
@@ -105,16 +108,104 @@ class Hierarchy:
     source: str
     spec: HierarchySpec
     order: list[str] = field(default_factory=list)  # children before parents
+    #: what is allowed but probably not meant (printed as warnings)
+    notes: list[Problem] = field(default_factory=list)
 
 
-def read_json(path: Path) -> Any:
-    """Parse a JSON file, turning any failure into a :class:`ProblemsError` with its place."""
+#: Largest JSON file read (hierarchies, experiments, saved models): larger is refused unread.
+MAX_FILE_BYTES = 256 * 2**20
+#: Largest magnitude a setting, an option or a saved count may hold: past it, adding a
+#: reward of 0.01 is lost to rounding (``vmax = 1e308`` made every episode hit the step cap).
+MAX_MAGNITUDE = 1e12
+
+
+def read_bytes(path: Path, limit: int = MAX_FILE_BYTES) -> bytes:
+    """A regular file's bytes; a device, FIFO or folder (or a symlink to one) is refused
+    without reading from it, and so is a file past ``limit`` bytes."""
     file = str(path)
     try:
-        raw = path.read_bytes()
+        # O_NONBLOCK: opening a FIFO must not wait for a writer
+        fd = os.open(path, os.O_RDONLY | os.O_NONBLOCK | os.O_CLOEXEC)
     except OSError as err:
         reason = err.strerror or str(err)
         raise ProblemsError([Problem(file, "", f"cannot read the file: {reason}")]) from None
+    try:
+        info = os.fstat(fd)
+        if stat.S_ISDIR(info.st_mode):
+            raise ProblemsError([Problem(file, "", "cannot read the file: Is a directory")])
+        if not stat.S_ISREG(info.st_mode):
+            raise ProblemsError(
+                [Problem(file, "", "not a regular file (a device or a FIFO); refused unread")]
+            )
+        if info.st_size > limit:
+            raise ProblemsError(
+                [
+                    Problem(
+                        file,
+                        "",
+                        f"the file has {info.st_size} bytes, larger than the {limit} it may have",
+                    )
+                ]
+            )
+        with os.fdopen(os.dup(fd), "rb") as handle:
+            raw = handle.read(limit + 1)
+    except OSError as err:
+        reason = err.strerror or str(err)
+        raise ProblemsError([Problem(file, "", f"cannot read the file: {reason}")]) from None
+    finally:
+        os.close(fd)
+    if len(raw) > limit:
+        message = f"the file is larger than the {limit} bytes it may have"
+        raise ProblemsError([Problem(file, "", message)])
+    return raw
+
+
+def number_problems(
+    data: Any, file: str, prefix: Sequence[object] = (), limit: float | None = None
+) -> list[Problem]:
+    """A problem per NaN or infinite number in ``data`` (and, with ``limit``, per number past
+    it in magnitude), at its JSON path."""
+    problems = []
+    stack: list[tuple[tuple[object, ...], Any]] = [(tuple(prefix), data)]
+    while stack:
+        where, node = stack.pop()
+        if isinstance(node, dict):
+            stack.extend(((*where, k), v) for k, v in reversed(node.items()))
+        elif isinstance(node, list | tuple):
+            stack.extend(((*where, i), v) for i, v in reversed(list(enumerate(node))))
+        elif isinstance(node, float) and not math.isfinite(node):
+            problems.append(
+                Problem(
+                    file,
+                    json_path(where),
+                    f"{node!r} is not a finite number; only finite numbers are accepted",
+                    repr(node),
+                )
+            )
+        elif (
+            limit is not None
+            and isinstance(node, int | float)
+            and not isinstance(node, bool)
+            and abs(node) > limit
+        ):
+            problems.append(
+                Problem(
+                    file,
+                    json_path(where),
+                    f"{node:.3g} is beyond the {limit:.0e} in magnitude a setting may hold "
+                    "(past it, rewards are lost to rounding)",
+                    shown_text(node),
+                )
+            )
+    return problems
+
+
+def read_json(path: Path) -> Any:
+    """Parse a JSON file, turning any failure into a :class:`ProblemsError` with its place.
+
+    NaN and infinite numbers (``NaN``, ``Infinity``, ``1e999``) are problems too."""
+    file = str(path)
+    raw = read_bytes(path)
     try:
         text = raw.decode("utf-8-sig")  # a byte-order mark is tolerated
     except UnicodeDecodeError as err:
@@ -154,6 +245,9 @@ def read_json(path: Path) -> Any:
         if "integer string conversion" in message:
             message = f"a number has more than {sys.get_int_max_str_digits()} digits"
         raise ProblemsError([Problem(file, "", f"malformed JSON: {message}")]) from None
+    non_finite = number_problems(data, file)
+    if non_finite:
+        raise ProblemsError(non_finite)
     if seen:
         # An object lost to a repeated key is not searched: fixing that one key shows it.
         try:
@@ -319,7 +413,15 @@ class _Checker:
         if self.problems or domain is None:
             raise ProblemsError(self.problems)
         return Hierarchy(
-            spec.name, spec.domain, domain, spec.root, subtasks, self.file, spec, order
+            spec.name,
+            spec.domain,
+            domain,
+            spec.root,
+            subtasks,
+            self.file,
+            spec,
+            order,
+            _undiscounted(subtasks, self.file),
         )
 
     def domain(self) -> Domain | None:
@@ -353,7 +455,14 @@ class _Checker:
             return None
         model = cls.Settings
         try:
-            return PluginUse(choice.name, validate_settings(cls, choice.params, kind=kind))
+            settings = validate_settings(cls, choice.params, kind=kind)
+            out_of_range = number_problems(
+                settings.model_dump(), self.file, [*path, "params"], MAX_MAGNITUDE
+            )
+            if out_of_range:
+                self.problems.extend(out_of_range)
+                return None
+            return PluginUse(choice.name, settings)
         except ValidationError as err:
             self.problems.extend(
                 problems_from_validation(
@@ -578,8 +687,9 @@ class _Checker:
     ) -> Expr | None:
         if text is None:
             return None
+        subtask = f" (subtask {path[1]})" if len(path) > 1 and path[0] == "subtasks" else ""
         try:
-            return parse(text, scope, expect)
+            return parse(text, scope, expect, f"{self.file}: {json_path(path)}{subtask}")
         except ExpressionError as err:
             self.problems.append(Problem(self.file, json_path(path), err.message, text, err.column))
             return None
@@ -600,6 +710,23 @@ class _Checker:
             )
             return False
         return True
+
+
+def _undiscounted(subtasks: Mapping[str, CheckedSubtask], file: str) -> list[Problem]:
+    """A note when ``gamma = 1`` meets pseudo-rewards without a step cost: a policy that
+    never ends is then worth 0, as much as any that ends, so values mean little."""
+    names = [n for n, s in subtasks.items() if s.gamma >= 1.0 and s.rewards.step >= 0]
+    if not names:
+        return []
+    return [
+        Problem(
+            file,
+            "gamma",
+            f"gamma = 1 with no step cost in subtask(s) {', '.join(names)}: undiscounted "
+            "values need a proper goal or a step cost (a negative pseudo-reward 'step'), "
+            "or a subtask may wander for ever",
+        )
+    ]
 
 
 def _mismatch(expected: str, got: str) -> bool:

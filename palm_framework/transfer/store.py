@@ -30,7 +30,7 @@ from pydantic import BaseModel, ConfigDict, Field, ValidationError
 
 from palm_framework.abstract_space import Ending
 from palm_framework.errors import Problem, ProblemsError, problems_from_validation
-from palm_framework.hierarchy.loader import Hierarchy, read_json
+from palm_framework.hierarchy.loader import MAX_MAGNITUDE, Hierarchy, number_problems, read_json
 from palm_framework.transfer.keys import key_from_json, key_to_json
 from palm_framework.transfer.signature import differences, subtask_signature
 
@@ -62,7 +62,7 @@ class PairEntry(_Strict):
 
 class Counts(_Strict):
     format: str
-    m: int
+    m: int = Field(ge=1)
     vmax: float
     pairs: list[PairEntry]
 
@@ -185,6 +185,8 @@ def save_models(agent: PalmAgent, folder: Path) -> list[Path]:
         if content is None:
             continue
         path = folder / f"{content.label}{SUFFIX}"
+        if path.resolve().parent != folder.resolve():  # a label is never a path
+            raise ValueError(f"the model file {path} would be outside {folder}")
         path.write_text(dump_model(content), encoding="utf-8")
         written.append(path)
     return written
@@ -243,7 +245,44 @@ def read_model_file(path: Path) -> ModelRecord:
         raise ProblemsError(
             problems_from_validation(err, str(path), data=data, model=ModelFile)
         ) from None
+    problems = _content_problems(content, path, data)
+    if problems:
+        raise ProblemsError(problems)
     return ModelRecord(content, str(path))
+
+
+def _content_problems(content: ModelFile, path: Path, data: Any) -> list[Problem]:
+    """A model file's content against its own name and counts (issue 13): a model saved
+    under another model's name would replace that model silently when loaded."""
+    file = str(path)
+    problems = number_problems(data.get("counts"), file, ["counts"], MAX_MAGNITUDE)
+    label = model_label((content.subtask, tuple(key_from_json(a) for a in content.args)))
+    if content.label != label:
+        problems.append(
+            Problem(
+                file,
+                "label",
+                f"the label {content.label!r} is not that of its subtask and args, {label!r}",
+            )
+        )
+    if path.name != f"{content.label}{SUFFIX}":
+        problems.append(
+            Problem(
+                file,
+                "label",
+                f"the file name says {path.name[: -len(SUFFIX)]!r} but it holds the model of "
+                f"{content.label!r}; rename it {content.label}{SUFFIX}",
+            )
+        )
+    for i, pair in enumerate(content.counts.pairs):
+        total = sum(o.count for o in pair.outcomes)
+        if pair.n != total:
+            problems.append(
+                Problem(
+                    file, f"counts.pairs[{i}].n", f"n = {pair.n}, but its outcomes count {total}"
+                )
+            )
+    return problems
 
 
 def read_model_folder(
@@ -269,6 +308,18 @@ def read_model_folder(
             records.append(read_model_file(path))
         except ProblemsError as err:
             problems.extend(err.problems)
+    seen: dict[Any, str] = {}
+    for record in records:
+        other = seen.setdefault(record.key, record.source)
+        if other != record.source:
+            problems.append(
+                Problem(
+                    record.source,
+                    "label",
+                    f"a second file of the model {record.data.label}"
+                    f" (the first is {other}); only one can load",
+                )
+            )
     if problems:
         raise ProblemsError(problems)
     if subtasks is not None:
@@ -300,6 +351,17 @@ def check_records(
     fit, problems = [], []
     for record in records:
         name = record.subtask
+        if name not in hierarchy.subtasks and record.data.domain != hierarchy.domain_name:
+            # not a removed subtask's model but another domain's: say so (issue 13)
+            problems.append(
+                Problem(
+                    record.source,
+                    "domain",
+                    f"a model of domain {record.data.domain!r} (subtask {name!r}); "
+                    f"{hierarchy.source} is for {hierarchy.domain_name!r} and has no such subtask",
+                )
+            )
+            continue
         if name not in hierarchy.subtasks:
             if named:
                 problems.append(
@@ -328,6 +390,30 @@ def check_records(
         else:
             fit.append(record)
     return fit, problems
+
+
+def task_problems(records: list[ModelRecord], hierarchy: Hierarchy, task: Any) -> list[Problem]:
+    """A problem per record whose arguments name objects ``task`` does not have (a model of
+    ``navigate(Q)`` where no depot is ``Q``)."""
+    problems = []
+    for record in records:
+        spec = hierarchy.subtasks.get(record.subtask)
+        if spec is None:
+            continue
+        own = [(p, t) for p, t in spec.params if p not in spec.share_model_across]
+        for (_, kind), value in zip(own, record.key[1], strict=False):
+            static = task.static_objects.get(kind)
+            objects = tuple(static) if static is not None else task.layout.objects.get(kind)
+            if objects is not None and value not in objects:
+                problems.append(
+                    Problem(
+                        record.source,
+                        "args",
+                        f"{record.data.label}: {value!r} is not a {kind} of this task (its "
+                        f"{kind} objects: {', '.join(map(str, objects)) or 'none'})",
+                    )
+                )
+    return problems
 
 
 # --------------------------------------------------------------------------- installing
