@@ -482,3 +482,17 @@ def test_the_readme_shows_the_episode_gifs() -> None:
     for name, frames in (("taxi-fickle-et", 16), ("cleanup-ac", 16)):
         assert f"(docs/pictures/{name}.gif)" in readme
         assert Image.open(ROOT / "docs" / "pictures" / f"{name}.gif").n_frames == frames
+
+
+def test_report_leaves_out_an_optimum_too_big_to_enumerate(
+    tiny_run, tmp_path, monkeypatch, registry
+) -> None:
+    from palm_framework.pictures import report
+
+    folder = tmp_path / "copy"
+    shutil.copytree(tiny_run, folder, ignore=shutil.ignore_patterns("pictures"))
+    monkeypatch.setattr(report, "OPTIMUM_STATE_LIMIT", 100)  # classic Taxi: up to 500
+    found = report.optimum_of(read_run(folder), registry, make=True)
+    assert found["note"] == (
+        "not computed: up to 500 ground states, over the report's limit of 100"
+    )

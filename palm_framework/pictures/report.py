@@ -32,7 +32,7 @@ from palm_framework.experiments.summary import SummaryRow, run_summary
 
 #: moving-median window of the per-episode panels
 MEDIAN_WINDOW = 10
-#: ground states above which the exact optimum is not attempted
+#: ground states (as the domain estimates them) above which the optimum is not attempted
 OPTIMUM_STATE_LIMIT = 200_000
 #: frames of an episode kept at most, and their largest width in pixels
 EPISODE_FRAMES = 120
@@ -189,22 +189,27 @@ def optimum_of(run: RunFolder, registry: Any, make: bool) -> dict[str, Any] | No
         return json.loads(path.read_text(encoding="utf-8"))
     if not make:
         return None
-    from palm_framework.analysis.optimal import (
-        GroundModel,
-        flat_optimum,
-        reachable_states,
-        recursive_optimum,
-    )
+    from palm_framework.analysis.optimal import GroundModel, flat_optimum, recursive_optimum
     from palm_framework.experiments.config import load_experiment
     from palm_framework.experiments.runner import trial_task
+    from palm_framework.protocols import EstimatesStates
 
     began = time.perf_counter()
     try:
         experiment = load_experiment(str(run.folder / "experiment.json"), registry)
-        task = trial_task(experiment, 0)
-        if len(reachable_states(task)) > OPTIMUM_STATE_LIMIT:
-            result: dict[str, Any] = {"note": f"over {OPTIMUM_STATE_LIMIT} ground states"}
+        domain = experiment.domain
+        estimate = (
+            domain.estimated_states(experiment.options)
+            if isinstance(domain, EstimatesStates)
+            else 0.0
+        )
+        if estimate > OPTIMUM_STATE_LIMIT:  # judged before anything is enumerated
+            result: dict[str, Any] = {
+                "note": f"not computed: up to {estimate:,.0f} ground states, over the "
+                f"report's limit of {OPTIMUM_STATE_LIMIT:,}"
+            }
         else:
+            task = trial_task(experiment, 0)
             ground = GroundModel(task)
             result = {"task": repr(task), "flat": flat_optimum(task, ground), "agents": {}}
             for agent in experiment.agents:
