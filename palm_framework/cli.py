@@ -392,6 +392,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
         raise ProblemsError(
             [Problem("command line", "--jobs", "must be at least 1", str(args.jobs))]
         )
+    _executor(args)  # a bad --executor or --address is refused before any folder is made
     registry = _registry(args)
     if args.resume is not None:
         experiment = _resumed_experiment(args, registry)
@@ -489,17 +490,11 @@ def _run_claimed(
 
 def _executor(args: argparse.Namespace) -> Any:
     """The executor ``--executor`` names; None (the process pool as ``--jobs`` says) if none."""
-    address = getattr(args, "address", None)
-    name = getattr(args, "executor", None)
-    if name is None and address is not None:
-        raise ProblemsError(
-            [Problem("command line", "--address", "needs --executor (e.g. ray)", address)]
-        )
-    if name is None:
-        return None
-    from palm_framework.experiments.executors import make_executor
+    from palm_framework.experiments.executors import chosen_executor
 
-    return make_executor(name, args.jobs, address)
+    return chosen_executor(
+        getattr(args, "executor", None), args.jobs, getattr(args, "address", None)
+    )
 
 
 def _kept(out: Path) -> str:

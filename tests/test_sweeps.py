@@ -208,3 +208,10 @@ def test_the_documented_m_sweep_checks() -> None:
         data = json.loads(path.read_text())
         data["sweep"] = {"zip": {}}
         check_experiment(data, str(path), default_registry())
+
+
+def test_a_sweep_with_a_bad_executor_makes_no_folder(tmp_path, capsys) -> None:
+    path = sweep_file(tmp_path, {"agents.palm-et.learner.m": [1, 2]})
+    out = tmp_path / "out"
+    assert main(["run", str(path), "--executor", "dask", "--out", str(out)]) == 2
+    assert "unknown executor 'dask'" in capsys.readouterr().err and not out.exists()

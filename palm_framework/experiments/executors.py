@@ -157,3 +157,13 @@ def make_executor(name: str, jobs: int | None = None, address: str | None = None
                 ]
             ) from None
     return factory(jobs, address)
+
+
+def chosen_executor(name: str | None, jobs: int | None, address: str | None) -> Executor | None:
+    """``--executor NAME [--address ADDRESS]``: None (the process pool as ``--jobs`` says)
+    without a name; ProblemsError for an address without one."""
+    if name is None and address is not None:
+        raise ProblemsError(
+            [Problem("command line", "--address", "needs --executor (e.g. ray)", address)]
+        )
+    return None if name is None else make_executor(name, jobs, address)

@@ -144,6 +144,9 @@ def run_sweep(
 ) -> int:
     """Run (or, with ``--resume``, finish) a sweep; ``run_one`` is ``palm run`` of one
     experiment.  The exit status is the first failing point's, else 0."""
+    from palm_framework.experiments.executors import chosen_executor
+
+    chosen_executor(args.executor, args.jobs, args.address)  # refused before anything is made
     if args.resume is not None:
         _check_resume_args(args)
         out = Path(args.resume)
