@@ -25,7 +25,8 @@ class Progress(Protocol):
         """Episode ``episode`` of ``agent``'s trial ``trial`` has ended."""
 
     def trial_done(self, agent: str, trial: int, rows: list[Row]) -> None:
-        """The trial has ended; ``rows`` are its episodes."""
+        """The trial has ended; ``rows`` are its episodes (a trial run in this process
+        hands its last one only, so that long trials run in flat memory)."""
 
     def close(self) -> None:
         """The run has ended, or stopped."""

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import csv
 import io
+import math
 from collections.abc import Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -17,6 +18,24 @@ from pathlib import Path
 from palm_framework.errors import Problem, ProblemsError
 from palm_framework.experiments.config import Experiment, agent_trials
 from palm_framework.hierarchy.loader import read_bytes
+
+#: How each number column of episodes.csv parses.
+CELLS: dict[str, type] = {"trial": int, "episode": int, "steps": float, "reward": float,
+                          "seconds": float, "plan_seconds": float, "decisions": float,
+                          "reached_goal": float}  # fmt: skip
+
+
+def bad_cell(row: dict[str, str], cells: dict[str, type]) -> str | None:
+    """The first column of ``cells`` whose value in ``row`` is not a finite number of its
+    kind, or None."""
+    for column, kind in cells.items():
+        try:
+            if not math.isfinite(kind(row[column])):
+                return column
+        except (KeyError, TypeError, ValueError):
+            return column
+    return None
+
 
 #: Bounds of an episodes.csv's header and of one of its rows, in bytes (a label is at most
 #: 100 characters; the numbers take well under 100 more).
@@ -88,8 +107,8 @@ def finished_trials(path: Path, experiment: Experiment, columns: tuple[str, ...]
             int(row["episode"])
         except (TypeError, ValueError):
             continue
-        if None in row.values() or None in row:
-            continue  # too few or too many fields
+        if None in row.values() or None in row or bad_cell(row, CELLS) is not None:
+            continue  # too few or too many fields, or a cell that is not its number
         groups.setdefault(unit, []).append(row)
     kept: dict[Unit, list[dict[str, str]]] = {}
     for unit, rows in groups.items():

@@ -9,13 +9,12 @@ from __future__ import annotations
 import csv
 import io
 import json
-import math
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 from palm_framework.errors import Problem, ProblemsError, shown_text
-from palm_framework.experiments.resume import HEADER_BYTES, ROW_BYTES
+from palm_framework.experiments.resume import HEADER_BYTES, ROW_BYTES, bad_cell
 from palm_framework.hierarchy.loader import read_bytes
 from palm_framework.limits import current
 
@@ -121,23 +120,19 @@ def _checked_rows(path: Path) -> list[dict[str, str]]:
         for row in reader:
             if None in row.values() or None in row:
                 continue
-            for column, kind in NUMBERS.items():
-                try:
-                    ok = math.isfinite(kind(row[column]))
-                except ValueError:
-                    ok = False
-                if not ok:
-                    raise ProblemsError(
-                        [
-                            Problem(
-                                str(path),
-                                f"line {reader.line_num}",
-                                f"column {column}: expected "
-                                f"{'an integer' if kind is int else 'a finite number'}",
-                                shown_text(row[column]),
-                            )
-                        ]
-                    )
+            column = bad_cell(row, NUMBERS)
+            if column is not None:
+                expected = "an integer" if NUMBERS[column] is int else "a finite number"
+                raise ProblemsError(
+                    [
+                        Problem(
+                            str(path),
+                            f"line {reader.line_num}",
+                            f"column {column}: expected {expected}",
+                            shown_text(row[column]),
+                        )
+                    ]
+                )
             rows.append(row)
     except csv.Error as err:
         raise ProblemsError(

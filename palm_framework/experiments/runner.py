@@ -293,14 +293,16 @@ def run_locked(
                 executor.run(job, todo, trial_done, on_episode)
             else:
                 for label, trial in todo:
-                    rows = []
+                    # Only the last row is kept: a trial of any length runs in flat memory
+                    # (the rows are in the file).
+                    rows: list[dict[str, Any]] = []
                     each = _episode_reporter(progress)
                     for row in run_trial(
                         experiment, agents[label], trial, registry, each, save_models
                     ):
                         writer.writerow(row)
                         handle.flush()
-                        rows.append(row)
+                        rows = [row]
                     if progress is not None:
                         progress.trial_done(label, trial, rows)
     finally:

@@ -29,7 +29,7 @@ from typing import TYPE_CHECKING, Any, Literal
 from pydantic import BaseModel, ConfigDict, Field, ValidationError
 
 from palm_framework.abstract_space import Ending
-from palm_framework.errors import Problem, ProblemsError, problems_from_validation
+from palm_framework.errors import Problem, ProblemsError, problems_from_validation, shown_text
 from palm_framework.hierarchy.loader import MAX_MAGNITUDE, Hierarchy, number_problems, read_json
 from palm_framework.transfer.keys import key_from_json, key_to_json
 from palm_framework.transfer.signature import differences, subtask_signature
@@ -256,6 +256,55 @@ def _content_problems(content: ModelFile, path: Path, data: Any) -> list[Problem
     under another model's name would replace that model silently when loaded."""
     file = str(path)
     problems = number_problems(data.get("counts"), file, ["counts"], MAX_MAGNITUDE)
+    keys: list[tuple[str, Any]] = [(f"args[{i}]", a) for i, a in enumerate(content.args)]
+    for i, state in enumerate(content.states):
+        keys += [(f"states[{i}].key", state.key), (f"states[{i}].choice", state.choice)]
+        keys += [(f"states[{i}].children[{j}]", c) for j, c in enumerate(state.children)]
+    for i, pair in enumerate(content.counts.pairs):
+        keys += [
+            (f"counts.pairs[{i}].state", pair.state),
+            (f"counts.pairs[{i}].action", pair.action),
+        ]
+        keys += [
+            (f"counts.pairs[{i}].outcomes[{j}].next", o.next) for j, o in enumerate(pair.outcomes)
+        ]
+    children = [
+        (f"states[{i}].children[{j}]", c)
+        for i, st in enumerate(content.states)
+        for j, c in enumerate(st.children)
+    ]
+    children += [
+        (f"states[{i}].choice", st.choice)
+        for i, st in enumerate(content.states)
+        if st.choice is not None
+    ]
+    children += [
+        (f"counts.pairs[{i}].action", p.action) for i, p in enumerate(content.counts.pairs)
+    ]
+    for where, value in children:
+        if not (
+            isinstance(value, list)
+            and len(value) == 2
+            and isinstance(value[0], str)
+            and isinstance(value[1], list)
+        ):
+            problems.append(
+                Problem(file, where, "a child is [task name, [argument values]]", shown_text(value))
+            )
+            return problems
+    for where, value in keys:
+        if not _is_key(value):
+            problems.append(
+                Problem(
+                    file,
+                    where,
+                    "a key holds only numbers, strings, true, false, null and lists of them",
+                    shown_text(value),
+                )
+            )
+            break  # one is enough: the file was not written by palm
+    if problems:
+        return problems
     label = model_label((content.subtask, tuple(key_from_json(a) for a in content.args)))
     if content.label != label:
         problems.append(
@@ -283,6 +332,18 @@ def _content_problems(content: ModelFile, path: Path, data: Any) -> list[Problem
                 )
             )
     return problems
+
+
+def _is_key(value: Any) -> bool:
+    """Whether ``value`` is JSON a key can be read from (no objects anywhere in it)."""
+    stack = [value]
+    while stack:
+        item = stack.pop()
+        if isinstance(item, list):
+            stack.extend(item)
+        elif not (item is None or isinstance(item, bool | int | float | str)):
+            return False
+    return True
 
 
 def read_model_folder(
