@@ -17,7 +17,7 @@ from pathlib import Path
 
 from palm_framework.errors import Problem, ProblemsError
 from palm_framework.experiments.config import Experiment, agent_trials
-from palm_framework.hierarchy.loader import read_bytes
+from palm_framework.hierarchy.loader import MAX_MAGNITUDE, read_bytes
 
 #: How each number column of episodes.csv parses.
 CELLS: dict[str, type] = {"trial": int, "episode": int, "steps": float, "reward": float,
@@ -26,11 +26,12 @@ CELLS: dict[str, type] = {"trial": int, "episode": int, "steps": float, "reward"
 
 
 def bad_cell(row: dict[str, str], cells: dict[str, type]) -> str | None:
-    """The first column of ``cells`` whose value in ``row`` is not a finite number of its
-    kind, or None."""
+    """The first column of ``cells`` whose value in ``row`` is not a number of its kind
+    within MAX_MAGNITUDE (past it, sums overflow), or None."""
     for column, kind in cells.items():
         try:
-            if not math.isfinite(kind(row[column])):
+            value = kind(row[column])
+            if not (math.isfinite(value) and abs(value) <= MAX_MAGNITUDE):
                 return column
         except (KeyError, TypeError, ValueError):
             return column

@@ -15,7 +15,7 @@ from typing import Any
 
 from palm_framework.errors import Problem, ProblemsError, shown_text
 from palm_framework.experiments.resume import HEADER_BYTES, ROW_BYTES, bad_cell
-from palm_framework.hierarchy.loader import read_bytes
+from palm_framework.hierarchy.loader import MAX_MAGNITUDE, read_bytes
 from palm_framework.limits import current
 
 
@@ -122,7 +122,8 @@ def _checked_rows(path: Path) -> list[dict[str, str]]:
                 continue
             column = bad_cell(row, NUMBERS)
             if column is not None:
-                expected = "an integer" if NUMBERS[column] is int else "a finite number"
+                kind = "an integer" if NUMBERS[column] is int else "a number"
+                expected = f"{kind} of magnitude at most {MAX_MAGNITUDE:.0e}"
                 raise ProblemsError(
                     [
                         Problem(
