@@ -113,7 +113,7 @@ def test_a_ray_run_killed_mid_way_resumes_losing_nothing(pool_run, tmp_path) -> 
         assert without_timing(rows) == without_timing(read_rows(pool_run / name / "episodes.csv"))
     assert read_rows(out / "m-1" / "episodes.csv") == kept["m-1"]  # kept as written, not rerun
     resumed = read_rows(out / "m-2" / "episodes.csv")
-    assert [r for r in resumed if r in kept["m-2"]] == kept["m-2"]
+    assert kept["m-2"] and all(row in resumed for row in kept["m-2"])  # timing too: not rerun
 
 
 def test_a_trial_that_fails_on_ray_keeps_the_finished_ones(tmp_path) -> None:
@@ -141,3 +141,23 @@ def test_a_trial_that_fails_on_ray_keeps_the_finished_ones(tmp_path) -> None:
     rows = read_rows(tmp_path / "out" / "episodes.csv")
     # batches of one trial each here: the stuck trials start once both of et's have ended
     assert [(r["agent"], r["trial"]) for r in rows] == [("et", "0")] * 5 + [("et", "1")] * 5
+
+
+def test_the_actors_are_kept_for_the_next_run(tmp_path) -> None:
+    from palm_framework.experiments import ray_executor
+
+    registry = default_registry()
+    data = {
+        "name": "small",
+        "domain": "taxi",
+        "options": {"layout": "small"},
+        "agents": [{"label": "et", "hierarchy": "taxi-expert"}],
+        "trials": 2,
+        "episodes": 3,
+    }
+    handles = []
+    for seed in (1, 2):  # two experiments, as two points of a sweep
+        experiment = check_experiment({**data, "seed": seed}, "small.json", registry)
+        run_experiment(experiment, registry, tmp_path / str(seed), executor=RayExecutor(2))
+        handles.append(list(ray_executor._ACTORS["handles"]))
+    assert len(handles[0]) == 2 and handles[1] == handles[0]

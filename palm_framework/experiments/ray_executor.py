@@ -1,7 +1,8 @@
 """Trials on a Ray cluster (the optional extra ``palm-framework[ray]``).
 
-One actor per slot (one CPU each) rebuilds the plugins and the experiment once, from the
-same plain data the process pool's workers get; then it runs batches of trials, as a
+One actor per slot (one CPU each) loads the plugins once and builds each experiment once,
+from the same plain data the process pool's workers get (the actors are kept for the next
+run of the same process: a sweep's points); it runs batches of trials, as a
 streaming generator that yields each trial's rows as the trial ends (and, between, where
 its running trial is, for the progress bars).  Batches are handed out on demand and shrink
 as the work runs out (each a share of what is left: half of it split over the slots), so a
@@ -15,6 +16,8 @@ Every node needs palm-framework and the same plugins installed (an image, or the
 
 from __future__ import annotations
 
+import contextlib
+import json
 import logging
 import math
 import os
@@ -54,41 +57,80 @@ def _ray() -> Any:
 
 
 class TrialWorker:
-    """A Ray actor's state: the registry and the experiment, built once (see module doc)."""
+    """A Ray actor's state: the plugins, built once, and the experiments it has run."""
 
-    def __init__(self, spec: dict[str, Any], source: str, recipe: Any, save: str | None) -> None:
-        from palm_framework.experiments.config import check_experiment
-
+    def __init__(self, recipe: Any) -> None:
         self.error: str | None = None
-        self.save_models = Path(save) if save else None
         try:
             self.registry = recipe.build()
-            self.experiment = check_experiment(spec, source, self.registry)
-        except ProblemsError as err:
-            self.error = "; ".join(str(p) for p in err.problems)
         except Exception as err:
             self.error = f"{type(err).__name__}: {err}"
+        self.experiments: dict[str, Any] = {}  # job key -> checked experiment
 
-    def run_batch(self, units: list[Unit], interval: float) -> Iterator[tuple[Any, ...]]:
+    def _experiment(self, key: str, spec: dict[str, Any], source: str) -> Any:
+        from palm_framework.experiments.config import check_experiment
+
+        if self.error is not None:
+            raise RunError(f"a Ray worker could not load the plugins: {self.error}")
+        if key not in self.experiments:
+            try:
+                experiment = check_experiment(spec, source, self.registry)
+            except ProblemsError as err:
+                problems = "; ".join(str(p) for p in err.problems)
+                raise RunError(
+                    f"a Ray worker could not rebuild the experiment: {problems}"
+                ) from None
+            self.experiments = {key: experiment}  # a sweep's points come one after another
+        return self.experiments[key]
+
+    def run_batch(
+        self, key: str, spec: dict[str, Any], source: str, save: str | None, units: list[Unit],
+        interval: float,
+    ) -> Iterator[tuple[Any, ...]]:  # fmt: skip
         """Yield ``("episode", label, trial, episode)`` now and then and
         ``("trial", label, trial, rows)`` as each trial of ``units`` ends."""
         from palm_framework.experiments.runner import run_trial
 
-        if self.error is not None:
-            raise RunError(f"a Ray worker could not rebuild the experiment: {self.error}")
-        agents = {a.spec.label: a for a in self.experiment.agents}
+        experiment = self._experiment(key, spec, source)
+        agents = {a.spec.label: a for a in experiment.agents}
+        save_models = Path(save) if save else None
         for label, trial in units:
             rows: list[Row] = []
             last = time.monotonic()
-            for row in run_trial(
-                self.experiment, agents[label], trial, self.registry, None, self.save_models
-            ):
+            for row in run_trial(experiment, agents[label], trial, self.registry, None,
+                                 save_models):  # fmt: skip
                 rows.append(row)
                 now = time.monotonic()
                 if now - last >= interval:
                     last = now
                     yield ("episode", label, trial, row["episode"])
             yield ("trial", label, trial, rows)
+
+
+#: The actors of this process, kept from one run to the next (a sweep's points): the Ray
+#: session they live in, the plugin recipe they loaded, and their handles.
+_ACTORS: dict[str, Any] = {}
+
+
+def _actors(ray: Any, recipe: Any, count: int) -> list[Any]:
+    """``count`` actors that loaded ``recipe``'s plugins: the kept ones, and new ones."""
+    context = ray.get_runtime_context()
+    session = (context.get_job_id(), context.get_node_id())
+    if _ACTORS.get("session") != session or _ACTORS.get("recipe") != recipe:
+        _drop_actors(ray)
+        _ACTORS.update(session=session, recipe=recipe, handles=[])
+    handles = _ACTORS["handles"]
+    actor = ray.remote(num_cpus=1)(TrialWorker)
+    while len(handles) < count:
+        handles.append(actor.remote(recipe))
+    return handles[:count]
+
+
+def _drop_actors(ray: Any) -> None:
+    for handle in _ACTORS.get("handles", []):
+        with contextlib.suppress(Exception):
+            ray.kill(handle)
+    _ACTORS.clear()
 
 
 def batch_size(left: int, slots: int) -> int:
@@ -142,8 +184,9 @@ class RayExecutor:
         ray = self.ray
         slots = self.slots(len(units))
         save = str(job.save_models) if job.save_models else None
-        actor = ray.remote(num_cpus=1)(TrialWorker)
-        workers = [actor.remote(job.spec, job.source, job.recipe, save) for _ in range(slots)]
+        workers = _actors(ray, job.recipe, slots)
+        key = json.dumps([job.spec, job.source], sort_keys=True)
+        spec = ray.put(job.spec)
         interval = REPORT_INTERVAL if on_episode is not None else math.inf
         todo = list(units)
         running: dict[Any, Any] = {}  # generator -> its worker
@@ -153,7 +196,7 @@ class RayExecutor:
                 size = batch_size(len(todo), slots)
                 batch, todo[:] = todo[:size], todo[size:]
                 call = worker.run_batch.options(num_returns="streaming")
-                running[call.remote(batch, interval)] = worker
+                running[call.remote(key, spec, job.source, save, batch, interval)] = worker
 
         error: RunError | None = None
         try:
@@ -179,10 +222,11 @@ class RayExecutor:
                             running.pop(generator)
                     elif on_episode is not None:
                         on_episode(item[1], item[2], item[3])
-        finally:
-            for worker in workers:
-                ray.kill(worker)
+        except BaseException:
+            _drop_actors(ray)  # interrupted: what they run now is lost anyway
+            raise
         if error is not None:
+            _drop_actors(ray)  # the trials they were running are not wanted
             raise error
 
 
