@@ -1,7 +1,7 @@
 """Property: no input palm reads makes it print a traceback or hang (issue 13).
 
 Hierarchy files, experiment files, saved model files and run folders, each mutated at random
-(see tests/input_fuzz.py, which also prints the counts reported in docs/experiments.md), go
+(see tests/input_fuzz.py, which also prints the counts reported in docs/run-safety.md), go
 through the command line; every one is accepted or refused with a clean message.
 ``PALM_FUZZ_INPUTS`` sets the inputs per kind (default 25).
 """

@@ -9,7 +9,7 @@ else may keep what an episode made.  Slow (about a minute), so it runs only when
     PALM_SOAK=1 python -m pytest -q -s tests/test_soak.py
 
 ``PALM_SOAK_EPISODES`` changes the length.  The figures of a run are in
-docs/experiments.md (section 9).
+docs/run-safety.md (section 11).
 """
 
 from __future__ import annotations
