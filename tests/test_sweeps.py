@@ -215,3 +215,24 @@ def test_a_sweep_with_a_bad_executor_makes_no_folder(tmp_path, capsys) -> None:
     out = tmp_path / "out"
     assert main(["run", str(path), "--executor", "dask", "--out", str(out)]) == 2
     assert "unknown executor 'dask'" in capsys.readouterr().err and not out.exists()
+
+
+def test_a_sweep_folder_in_use_is_refused(swept, capsys) -> None:
+    import subprocess
+    import sys
+
+    holder = subprocess.Popen(
+        [sys.executable, "-c", "import sys, time\n"
+         "from pathlib import Path\n"
+         "from palm_framework.experiments.folder_lock import hold\n"
+         "with hold(Path(sys.argv[1])):\n"
+         "    print('held', flush=True); time.sleep(60)\n", str(swept)],
+        stdout=subprocess.PIPE, text=True,
+    )  # fmt: skip
+    try:
+        assert holder.stdout.readline() == "held\n"
+        assert main(["run", "--resume", str(swept), "--quiet"]) == 2
+        assert f"is in use by another palm run (pid {holder.pid})" in capsys.readouterr().err
+    finally:
+        holder.kill()
+        holder.wait()

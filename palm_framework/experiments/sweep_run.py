@@ -69,13 +69,10 @@ def _checked_changes(args: argparse.Namespace) -> dict[str, int]:
     return changes
 
 
-def start_sweep(args: argparse.Namespace, registry: Any) -> Path:
-    """Check the sweep file (every point), write the sweep's folder; return it."""
-    from palm_framework.experiments.config import (
-        check_experiment,
-        resolve_experiment_path,
-        runnable_spec,
-    )
+def checked_sweep(args: argparse.Namespace, registry: Any) -> tuple[Any, Path]:
+    """The sweep file's experiment with the command line's changes, every point checked,
+    and the file's path."""
+    from palm_framework.experiments.config import check_experiment, resolve_experiment_path
     from palm_framework.hierarchy.loader import read_json
 
     path = resolve_experiment_path(args.experiment)
@@ -83,10 +80,15 @@ def start_sweep(args: argparse.Namespace, registry: Any) -> Path:
     if isinstance(data, dict):
         data.update(_checked_changes(args))
     agents = args.agents.split(",") if args.agents else None
-    experiment = check_experiment(data, str(path), registry, agents)
-    spec = experiment.spec
-    out = args.out or Path("runs") / f"{spec.name}-{time.strftime('%Y%m%d-%H%M%S')}"
-    if out.is_dir() and any(out.iterdir()):
+    return check_experiment(data, str(path), registry, agents), path
+
+
+def write_sweep(out: Path, experiment: Any, path: Path, registry: Any) -> None:
+    """Write ``sweep.json`` and ``points/NAME.json`` into ``out``, which must be empty."""
+    from palm_framework.experiments.config import check_experiment, runnable_spec
+    from palm_framework.experiments.folder_lock import LOCK_NAME
+
+    if any(f.name != LOCK_NAME for f in out.iterdir()):
         again = f"; palm run --resume {out} finishes it" if (out / SWEEP_FILE).exists() else ""
         raise ProblemsError(
             [Problem("command line", "--out", f"{out} is not empty{again}", str(out))]
@@ -98,6 +100,7 @@ def start_sweep(args: argparse.Namespace, registry: Any) -> Path:
         file = out / "points" / f"{point.name}.json"
         file.write_text(json.dumps(runnable_spec(checked), indent=2) + "\n", encoding="utf-8")
         points.append({"name": point.name, "seed": point.seed, "settings": dict(point.settings)})
+    spec = experiment.spec
     record = {
         "name": spec.name,
         "source": str(path),
@@ -106,7 +109,6 @@ def start_sweep(args: argparse.Namespace, registry: Any) -> Path:
         "points": points,
     }
     (out / SWEEP_FILE).write_text(json.dumps(record, indent=2) + "\n", encoding="utf-8")
-    return out
 
 
 def _check_resume_args(args: argparse.Namespace) -> None:
@@ -147,11 +149,26 @@ def run_sweep(
     from palm_framework.experiments.executors import chosen_executor
 
     chosen_executor(args.executor, args.jobs, args.address)  # refused before anything is made
+    from palm_framework.experiments.folder_lock import hold
+
+    experiment = None
     if args.resume is not None:
         _check_resume_args(args)
         out = Path(args.resume)
     else:
-        out = start_sweep(args, registry)
+        experiment, path = checked_sweep(args, registry)
+        name = experiment.spec.name
+        out = args.out or Path("runs") / f"{name}-{time.strftime('%Y%m%d-%H%M%S')}"
+    with hold(out, "--resume" if experiment is None else "--out"):  # one run at a time
+        if experiment is not None:
+            write_sweep(out, experiment, path, registry)
+        return _run_points(args, registry, out, run_one)
+
+
+def _run_points(
+    args: argparse.Namespace, registry: Any, out: Path, run_one: Callable[[argparse.Namespace], int]
+) -> int:
+    """Run or resume every point of the sweep in ``out``, then write the sweep's results."""
     record = read_sweep(out)
     points = record["points"]
     paths = record.get("paths", [])
