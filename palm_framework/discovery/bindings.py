@@ -18,7 +18,7 @@ from palm_framework.discovery.action_models import ActionModels, is_random
 from palm_framework.discovery.decompose import Segment
 from palm_framework.discovery.goals import Static, loop_variable
 from palm_framework.discovery.instances import Instance, Role
-from palm_framework.discovery.variables import Vocabulary, same_value, static_value
+from palm_framework.discovery.variables import GroundVar, Vocabulary, same_value, static_value
 from palm_framework.state import State
 
 #: The share of calls an expression of the scope must fit to be a binding.
@@ -62,6 +62,8 @@ class CallScope:
         #: set when some value fits no expression of the scope in enough of the calls
         self.weak = False
         self._at_end = False
+        #: per call, the child's goal variable being bound (never its own binding)
+        self._targets: list[GroundVar] = []
         #: loop variable -> the object it stood for in each record
         self.loop_objects: dict[str, list[str | None]] = {}
 
@@ -113,7 +115,9 @@ class CallScope:
         self.loop_objects[var] = [None] * len(self.records)
         return var
 
-    def bind_value(self, values: Sequence[Any], kind: str, attr: str) -> str:
+    def bind_value(
+        self, values: Sequence[Any], kind: str, attr: str, targets: Sequence[GroundVar]
+    ) -> str:
         """The expression of the caller's scope that equals the child's target.
 
         A candidate fits a call when it equals the target at the call or when the child
@@ -123,13 +127,16 @@ class CallScope:
         first, then the most fits at the call.  When none is accepted the best candidate
         stands, a constant included, and the call is marked weak (the lifter then inlines
         the child: a constant that fitted a few demonstrations, or a coincidence such as
-        ``y = block.x``, would send it to the wrong place on a new task).
+        ``y = block.x``, would send it to the wrong place on a new task).  The child's goal
+        variable itself (``y = agent.y`` for ``agent.y == y``) is never a candidate: bound to
+        it, the literal holds at the call and constrains nothing.
         """
         n = len(values)
+        self._targets = list(targets)
         at_call = list(self._candidates(values, kind))
         self._at_end = True
         at_end = list(self._candidates(values, kind))
-        self._at_end = False
+        self._at_end, self._targets = False, []
         ranked = []
         for rank, ((text, loop_cls, call, fixed), (_, _, end, _)) in enumerate(
             zip(at_call, at_end, strict=True)
@@ -226,6 +233,8 @@ class CallScope:
         if obj is None:
             return None
         state, static = self._state(i), self._static(i)
+        if self._targets and len(path) == 1 and (obj, path[0]) == self._targets[i]:
+            return None  # the very variable the child's goal constrains: a literal that holds
         if self._at_end and self._moved_by_child(i, (obj, path[0])):
             return None  # the child's own doing: equal to its target by construction
         current: Any = obj

@@ -465,11 +465,13 @@ class Lifter:
                 objects = [self._role_object(group, child, role) for _, child in records]
                 call.args[pname] = scope.bind_object(role[0], objects)
             for (role, attr), pname in group.value_params.items():
+                targets = [(self._role_object(group, child, role), attr) for _, child in records]
                 values = [
-                    child.goal.get((self._role_object(group, child, role), attr))
-                    for _, child in records
+                    child.goal.get(target)
+                    for (_, child), target in zip(records, targets, strict=True)
                 ]
-                call.args[pname] = scope.bind_value(values, self._value_type(role[0], attr), attr)
+                kind = self._value_type(role[0], attr)
+                call.args[pname] = scope.bind_value(values, kind, attr, targets)
         call.loops = scope.loops
         call.when = scope.when()
         return call, scope.weak
