@@ -23,6 +23,7 @@ from palm_framework.discovery.variables import (
     GroundVar,
     Vocabulary,
     candidate_parents,
+    changed,
     ground,
     ground_variables,
     lift,
@@ -160,8 +161,7 @@ def _learn_one(schema: str, samples: list[Sample], vocab: Vocabulary) -> ActionM
     constants: dict[str, set[Hashable]] = {}
     for s, action, s2, reward in samples:
         layout = s.layout
-        for var in ground_variables(layout):
-            slot = layout.index(*var)
+        for slot, var in enumerate(ground_variables(layout)):
             name = lift(var, action, layout, vocab)
             before, after = s.values[slot], s2.values[slot]
             if before != after:
@@ -336,21 +336,12 @@ def follower_pairs(samples: Iterable[Sample]) -> set[tuple[GroundVar, GroundVar]
     with_: dict[GroundVar, set[GroundVar]] = {}
     alone: dict[GroundVar, set[GroundVar]] = {}
     for s, _, s2, _ in samples:
-        diff = _diff(s, s2)
+        diff = changed(s, s2)
         for v in diff:
             known = with_.get(v)
             with_[v] = set(diff) - {v} if known is None else known & diff
     for s, _, s2, _ in samples:
-        diff = _diff(s, s2)
+        diff = changed(s, s2)
         for w in diff:
             alone.setdefault(w, set()).update(v for v in with_ if v not in diff)
     return {(v, w) for v, ws in with_.items() for w in ws if v in alone.get(w, ())}
-
-
-def _diff(s: State, s2: State) -> set[GroundVar]:
-    layout = s.layout
-    return {
-        v
-        for v in ground_variables(layout)
-        if s.values[layout.index(*v)] != s2.values[layout.index(*v)]
-    }

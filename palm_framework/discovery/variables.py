@@ -10,6 +10,7 @@ class.  Lifting is what lets a model learned from ``pickup(p0)`` in one demonstr
 
 from __future__ import annotations
 
+import functools
 from collections.abc import Iterable, Mapping
 from dataclasses import dataclass
 from typing import Any
@@ -60,24 +61,22 @@ def vocabulary_of(domain: Domain, layouts: Iterable[StateLayout]) -> Vocabulary:
     return Vocabulary(domain, singletons)
 
 
-def ground_variables(layout: StateLayout) -> list[GroundVar]:
-    """Every variable of the layout in slot order (the order of the state tuple)."""
+@functools.lru_cache(maxsize=256)
+def ground_variables(layout: StateLayout) -> tuple[GroundVar, ...]:
+    """Every variable of the layout in slot order (the order of the state tuple); cached per
+    layout, which every state of a task shares."""
     out: list[tuple[int, GroundVar]] = []
     for cls, names in layout.objects.items():
         for name in names:
             for attr in layout.attributes[cls]:
                 out.append((layout.index(name, attr), (name, attr)))
-    return [v for _, v in sorted(out)]
+    return tuple(v for _, v in sorted(out))
 
 
 def changed(before: State, after: State) -> set[GroundVar]:
     """The ground variables whose value differs between two states of one layout."""
-    layout = before.layout
-    return {
-        v
-        for v in ground_variables(layout)
-        if before.values[layout.index(*v)] != after.values[layout.index(*v)]
-    }
+    a, b = before.values, after.values
+    return {v for slot, v in enumerate(ground_variables(before.layout)) if a[slot] != b[slot]}
 
 
 def same_value(a: Any, b: Any) -> bool:
