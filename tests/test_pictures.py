@@ -460,7 +460,7 @@ def test_palm_run_writes_the_report(tmp_path, monkeypatch, capsys) -> None:
 @pytest.mark.parametrize(
     "name",
     ["taxi-expert", "taxi-hiergen", "taxi-learned", "cleanup-expert", "cleanup-amended",
-     "cleanup-flat"],
+     "cleanup-flat", "cleanup-learned-7x5", "cleanup-learned-5x5-2targets"],
 )  # fmt: skip
 def test_the_docs_show_each_drawing_as_palm_draw_makes_it(name: str, tmp_path, capsys) -> None:
     import matplotlib
