@@ -87,8 +87,9 @@ def test_a_ray_run_killed_mid_way_resumes_losing_nothing(pool_run, tmp_path) -> 
     command = [sys.executable, "-m", "palm_framework.cli", "run", str(SWEEP), *SHORT,
                "--executor", "ray", "--jobs", "2", "--out", str(out)]  # fmt: skip
     env = {**os.environ, "PALM_REPORT": "0"}
-    run = subprocess.Popen(command, env=env, start_new_session=True, stdout=subprocess.DEVNULL,
-                           stderr=subprocess.DEVNULL)  # fmt: skip
+    # cwd elsewhere: the run imports the palm_framework this test does (installed or not)
+    run = subprocess.Popen(command, env=env, start_new_session=True, cwd=tmp_path,
+                           stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)  # fmt: skip
     try:
         deadline = time.monotonic() + 240
         while _complete_trials(out / "m-2" / "episodes.csv") < 1:
