@@ -246,7 +246,10 @@ def test_shipped_learned_hierarchy_is_what_the_commands_write(learned, fickle, t
     shipped = json.loads((ROOT / "hierarchies" / "taxi-learned.json").read_text("utf-8"))
     graph = learned.task_graph
     graph.name = "taxi-learned"
-    again = to_hierarchy(graph, fickle.domain, ROOT / "hierarchies" / "taxi-learned.json")
+    again = to_hierarchy(graph, fickle.domain)
+    # $schema points at the repository's docs, which an installed package does not carry
+    assert shipped.pop("$schema") == "../docs/hierarchy.schema.json"
+    again.pop("$schema")
     assert again == shipped
 
 
