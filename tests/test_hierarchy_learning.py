@@ -7,6 +7,7 @@ acts exactly as hierarchies/taxi-expert.json does.
 
 from __future__ import annotations
 
+import csv
 import json
 from pathlib import Path
 
@@ -71,6 +72,19 @@ def exact_models(fickle):
     vocab = vocabulary_of(fickle.domain, [task.layout])
     samples = exact_samples(task, states)
     return task, vocab, learn_action_models(samples, vocab), follower_pairs(samples)
+
+
+def run_rows(spec: dict, tmp_path: Path, name: str) -> list[dict[str, str]]:
+    """Run an experiment given as a dict in this process; its episodes.csv rows, timing
+    columns left out."""
+    path = tmp_path / f"{name}.json"
+    path.write_text(json.dumps(spec), encoding="utf-8")
+    folder = tmp_path / f"run-{name}"
+    argv = ["run", str(path), "--out", str(folder), "--jobs", "1", "--quiet", "--no-plot"]
+    assert main([*argv, "--no-report"]) == 0
+    with (folder / "episodes.csv").open(encoding="utf-8") as f:
+        rows = list(csv.DictReader(f))
+    return [{k: v for k, v in r.items() if k not in ("seconds", "plan_seconds")} for r in rows]
 
 
 # --------------------------------------------------------------------------- action models
@@ -298,29 +312,9 @@ def test_phase2_converts_et_to_et(registry, tmp_path) -> None:
             "episodes": 120,
             "seed": 4,
         }
-        path = tmp_path / f"{name}.json"
-        path.write_text(json.dumps(spec), encoding="utf-8")
-        folder = tmp_path / f"run-{name}"
-        code = main(
-            [
-                "run",
-                str(path),
-                "--out",
-                str(folder),
-                "--jobs",
-                "1",
-                "--quiet",
-                "--no-plot",
-                "--no-report",
-            ]
-        )
-        assert code == 0
-        lines = (folder / "episodes.csv").read_text(encoding="utf-8").splitlines()
-        header = lines[0].split(",")
-        keep = [i for i, h in enumerate(header) if h not in ("seconds", "plan_seconds")]
-        rows[name] = [[line.split(",")[i] for i in keep] for line in lines]
+        rows[name] = run_rows(spec, tmp_path, name)
     assert rows["expert"] == rows["converted"]
-    assert len(rows["expert"]) == 1 + 2 * 120
+    assert len(rows["expert"]) == 2 * 120
 
 
 def test_convert_names_its_features_as_the_graph_does(registry, tmp_path) -> None:
@@ -415,17 +409,7 @@ def test_four_rooms_end_to_end(tmp_path, capsys) -> None:
     spec = json.loads(experiment.read_text(encoding="utf-8"))
     spec["agents"] = [{"label": "palm-learned", "hierarchy": str(learned)}]
     spec["trials"] = 1
-    path = tmp_path / "rooms-experiment.json"
-    path.write_text(json.dumps(spec), encoding="utf-8")
-    run = tmp_path / "run"
-    code = main(
-        ["run", str(path), "--out", str(run), "--jobs", "1", "--quiet", "--no-plot", "--no-report"]
-    )
-    assert code == 0
-    steps = [
-        int(line.split(",")[3])
-        for line in (run / "episodes.csv").read_text(encoding="utf-8").splitlines()[1:]
-    ]
+    steps = [int(r["steps"]) for r in run_rows(spec, tmp_path, "rooms")]
     assert steps[-10:] == [20] * 10  # the example's optimum: "optimal episodes take 20 steps"
 
 
@@ -435,14 +419,7 @@ def test_palm_settles_on_the_learned_hierarchy(tmp_path) -> None:
     spec = json.loads((ROOT / "experiments" / "learned-taxi-fickle.json").read_text("utf-8"))
     spec["agents"] = [a for a in spec["agents"] if a["label"] == "palm-learned"]
     spec["trials"] = 3
-    path = tmp_path / "learned.json"
-    path.write_text(json.dumps(spec), encoding="utf-8")
-    run = tmp_path / "run"
-    code = main(
-        ["run", str(path), "--out", str(run), "--jobs", "1", "--quiet", "--no-plot", "--no-report"]
-    )
-    assert code == 0
-    rows = [line.split(",") for line in (run / "episodes.csv").read_text("utf-8").splitlines()]
-    settled = [int(r[3]) for r in rows[1:] if int(r[2]) > 250]
+    rows = run_rows(spec, tmp_path, "learned")
+    settled = [int(r["steps"]) for r in rows if int(r["episode"]) > 250]
     assert len(settled) == 3 * 50
     assert np.mean(settled) <= 1.05 * 17.4978
