@@ -159,16 +159,23 @@ def _learn_one(schema: str, samples: list[Sample], vocab: Vocabulary) -> ActionM
     order: dict[str, int] = {}
     reward_rows: list[Row] = []
     constants: dict[str, set[Hashable]] = {}
-    for s, action, s2, reward in samples:
+    for s, action, s2, _ in samples:  # what the action changes, and to what
         layout = s.layout
         for slot, var in enumerate(ground_variables(layout)):
-            name = lift(var, action, layout, vocab)
-            before, after = s.values[slot], s2.values[slot]
-            if before != after:
+            if s.values[slot] != s2.values[slot]:
+                name = lift(var, action, layout, vocab)
                 model.changes.add(name)
-                constants.setdefault(name, set()).add(after)
-            features = _features(s, var[0], action, vocab, order)
-            effect_rows.setdefault(name, []).append((features, after))
+                constants.setdefault(name, set()).add(s2.values[slot])
+    for s, action, s2, reward in samples:  # the rows of those effects, and of the reward
+        layout = s.layout
+        by_owner: dict[str, dict[str, Hashable]] = {}
+        for slot, var in enumerate(ground_variables(layout)):
+            name = lift(var, action, layout, vocab)
+            if name in model.changes:
+                features = by_owner.get(var[0])
+                if features is None:
+                    features = by_owner[var[0]] = _features(s, var[0], action, vocab, order)
+                effect_rows.setdefault(name, []).append((features, s2.values[slot]))
         everything = _features(s, None, action, vocab, order)
         reward_rows.append((everything, round(reward, REWARD_DIGITS)))
     for name in sorted(model.changes):
