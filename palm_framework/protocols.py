@@ -138,10 +138,28 @@ class EstimatesStates(Protocol):
 
 
 @runtime_checkable
+class DeclaresValues(Protocol):
+    """An optional capability of a :class:`Domain`: every value each attribute can take in
+    any task drawn with some options, in a fixed order.
+
+    ``attribute_values(options)[cls][attr]`` covers the attributes of every class, static
+    ones too (a sampled task may vary them: Cleanup's room colors).  A ``range`` declares an
+    interval of integers; any other sequence lists the values (``(False, True)``, depot
+    names).  The Gymnasium bridge (:mod:`palm_framework.envs`) builds its observation space
+    from it; the built-in Taxi and Cleanup domains have it.
+    """
+
+    def attribute_values(self, options: BaseModel) -> Mapping[str, Mapping[str, Sequence[Any]]]:
+        ...
+
+
+@runtime_checkable
 class Domain(Protocol):
     """A family of tasks: object classes, primitives, helpers, and a task sampler.
 
-    Optional capability: estimating a task's size before building it (:class:`EstimatesStates`).
+    Optional capabilities: estimating a task's size before building it
+    (:class:`EstimatesStates`); declaring every value of every attribute
+    (:class:`DeclaresValues`).
     """
 
     name: str
