@@ -149,8 +149,7 @@ class DeclaresValues(Protocol):
     from it; the built-in Taxi and Cleanup domains have it.
     """
 
-    def attribute_values(self, options: BaseModel) -> Mapping[str, Mapping[str, Sequence[Any]]]:
-        ...
+    def attribute_values(self, options: BaseModel) -> Mapping[str, Mapping[str, Sequence[Any]]]: ...
 
 
 @runtime_checkable
