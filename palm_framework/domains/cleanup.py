@@ -523,6 +523,23 @@ class CleanupDomain:
         cells = float(opts.width * opts.height)
         return cells ** (opts.blocks + 1) * len(DIRECTIONS)
 
+    def attribute_values(self, options: BaseModel) -> dict[str, dict[str, Sequence[Any]]]:
+        """Every value of every attribute under ``options`` (the :class:`DeclaresValues`
+        capability): coordinates on the grid, and the fixed lists of directions, shapes and
+        colors."""
+        opts = (
+            options
+            if isinstance(options, CleanupOptions)
+            else CleanupOptions.model_validate(options)
+        )
+        xs, ys = range(opts.width), range(opts.height)
+        return {
+            "agent": {"x": xs, "y": ys, "direction": DIRECTIONS},
+            "block": {"x": xs, "y": ys, "shape": SHAPES, "color": COLORS},
+            "room": {"left": xs, "right": xs, "bottom": ys, "top": ys, "color": COLORS},
+            "door": {"x": xs, "y": ys, "color": ("gray",)},
+        }
+
     def sample_task(self, options: BaseModel, rng: np.random.Generator) -> CleanupTask:
         """Draw room colors, the agent and the blocks from ``rng``; redraw until valid."""
         opts = (

@@ -649,6 +649,29 @@ class TaxiDomain:
             * levels
         )
 
+    def attribute_values(self, options: BaseModel) -> dict[str, dict[str, Sequence[Any]]]:
+        """Every value of every attribute under ``options`` (the :class:`DeclaresValues`
+        capability): coordinates on the grid, goals among the depots, fuel up to the tank."""
+        opts = options if isinstance(options, TaxiOptions) else self.Options.model_validate(options)
+        grid = LAYOUTS[opts.layout]
+        xs, ys, flags = range(grid.width), range(grid.height), (False, True)
+        taxi: dict[str, Sequence[Any]] = {"x": xs, "y": ys}
+        values: dict[str, dict[str, Sequence[Any]]] = {
+            "taxi": taxi,
+            "passenger": {
+                "x": xs,
+                "y": ys,
+                "in_taxi": flags,
+                "goal": tuple(d[0] for d in grid.depots),
+                "fickle_spent": flags,
+            },
+            "depot": {"x": xs, "y": ys},
+        }
+        if isinstance(opts, FuelTaxiOptions):
+            taxi["fuel"] = range(opts.fuel + 1)
+            values["station"] = {"x": xs, "y": ys, "capacity": (opts.fuel,)}
+        return values
+
     def sample_task(self, options: BaseModel, rng: np.random.Generator) -> TaxiTask:
         """A task of the chosen layout; random passengers come from ``rng`` alone."""
         opts = options if isinstance(options, TaxiOptions) else TaxiOptions.model_validate(options)

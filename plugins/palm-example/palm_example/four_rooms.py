@@ -307,6 +307,22 @@ class FourRoomsDomain:
         ),
     }
 
+    def attribute_values(self, options: BaseModel) -> dict[str, dict[str, Sequence[Any]]]:
+        """Every value of every attribute (the optional ``DeclaresValues`` capability, from
+        which ``palm_framework.envs`` builds a Gymnasium observation space)."""
+        opts = (
+            options
+            if isinstance(options, FourRoomsOptions)
+            else FourRoomsOptions.model_validate(options)
+        )
+        grid = GRIDS[opts.layout]
+        xs, ys = range(grid.width), range(grid.height)
+        return {
+            "agent": {"x": xs, "y": ys},
+            "room": {"x0": xs, "y0": ys, "x1": xs, "y1": ys},
+            "goal": {"x": xs, "y": ys, "room": tuple(sorted(grid.boxes))},
+        }
+
     def sample_task(self, options: BaseModel, rng: np.random.Generator) -> FourRoomsTask:
         """A task of the chosen layout; a random start or goal comes from ``rng`` alone."""
         opts = (
