@@ -20,7 +20,12 @@ import numpy as np
 from palm_framework.abstract_space import AbstractSpace, Ending
 from palm_framework.analysis.optimal import reachable_states
 from palm_framework.errors import RunError
-from palm_framework.hierarchy.grounding import ChildRef, GroundedSubtask, Grounder
+from palm_framework.hierarchy.grounding import (
+    OBSERVATION_CACHE_SIZE,
+    ChildRef,
+    GroundedSubtask,
+    Grounder,
+)
 from palm_framework.hierarchy.loader import CheckedSubtask, Hierarchy
 from palm_framework.protocols import LearnerContext, ModelLearner, Planner, Task
 from palm_framework.state import Action, State
@@ -40,6 +45,10 @@ StepObserver = Callable[[list[str], Action, State, float], None]
 
 _EXITS = {Ending.GOAL: Exit.GOAL, Ending.FAILURE: Exit.FAILURE}
 
+#: Tuples of children a model keeps the action ids of before starting afresh (a hierarchy's
+#: ``when`` conditions make a handful per subtask)
+_MAX_OFFERS = 10_000
+
 
 @dataclass
 class SubtaskModel:
@@ -52,6 +61,11 @@ class SubtaskModel:
     gamma: float
     rewards: Any
     groundings: set[str] = field(default_factory=set)
+    #: id of a tuple of children (interned by its grounded subtask) -> (that tuple, the
+    #: children by action id of this space, their ids): see ``PalmAgent._observe``
+    offers: dict[int, tuple[Any, dict[int, ChildRef], tuple[int, ...]]] = field(
+        default_factory=dict
+    )
 
 
 @dataclass
@@ -74,6 +88,9 @@ class PalmSettings:
     step_cap: int | None = None  # None: the task's own cap
     #: subtasks whose models are computed from the task's exact transitions, not learned
     given_models: frozenset[str] = frozenset()
+    #: observations (abstraction, ending, children of a subtask at a ground state) memoised,
+    #: over all subtasks, oldest evicted first; 0: none (the same episodes either way)
+    observation_cache: int = OBSERVATION_CACHE_SIZE
 
 
 class PalmAgent:
@@ -91,7 +108,7 @@ class PalmAgent:
         self.task = task
         self.registry = registry
         self.settings = settings or PalmSettings()
-        self.grounder = Grounder(hierarchy, task)
+        self.grounder = Grounder(hierarchy, task, self.settings.observation_cache)
         self.models: dict[Hashable, SubtaskModel] = {}
         self._seeds = (
             seed if isinstance(seed, np.random.SeedSequence) else (np.random.SeedSequence(seed))
@@ -170,14 +187,17 @@ class PalmAgent:
     def _observe(
         self, node: GroundedSubtask, model: SubtaskModel, state: State
     ) -> tuple[int, Ending, dict[int, ChildRef]]:
-        ending = node.ending(state)
-        offered: dict[int, ChildRef] = {}
-        if ending is Ending.RUNNING:
+        abstract, ending, children = node.observe(state)
+        offers = model.offers
+        found = offers.get(id(children))
+        if found is None:
             space = model.space
-            for ref in node.children(state):
-                offered[space.action_id(ref.key)] = ref
-        sid = model.space.observe(node.abstract(state), ending, offered)
-        return sid, ending, offered
+            offered = {space.action_id(ref.key): ref for ref in children}
+            if len(offers) >= _MAX_OFFERS:
+                offers.clear()
+            found = offers[id(children)] = (children, offered, tuple(offered))
+        sid = model.space.observe(abstract, ending, found[2])
+        return sid, ending, found[1]
 
     def _run(self, node: GroundedSubtask, state: State) -> tuple[State, Exit, int, bool]:
         """Algorithm 1 for ``node`` from ``state``: returns (state, exit, k, all known)."""

@@ -3,11 +3,18 @@
 Grounding binds every expression of the subtask to the task once, so at run time the
 abstraction, the goal and failure tests and the applicable children are plain closure
 calls.  Grounded subtasks are created lazily, when a parent first offers them, and cached.
+
+An agent meets the same ground states again and again, so :meth:`GroundedSubtask.observe`
+memoises what one ground state shows a subtask (abstraction, ending, applicable children):
+each is a pure function of the state.  The memo of a grounder holds at most
+``observation_cache`` entries over all its subtasks, the oldest evicted first; 0 turns it off.
+Memoised or not, the observations are the same, so the episodes are too.
 """
 
 from __future__ import annotations
 
 import itertools
+from collections import deque
 from collections.abc import Callable, Hashable, Iterator
 from dataclasses import dataclass
 from typing import Any
@@ -18,6 +25,10 @@ from palm_framework.hierarchy.expressions import Compiled, Expr, ExpressionError
 from palm_framework.hierarchy.loader import CheckedChild, CheckedSubtask, Hierarchy, Loop
 from palm_framework.protocols import Task
 from palm_framework.state import Action, State
+
+#: Default bound on the observations a grounder memoises, over all its grounded subtasks
+#: (about 0.5 KB each with their state: 200,000 take some 100 MB at most).
+OBSERVATION_CACHE_SIZE = 200_000
 
 
 @dataclass(frozen=True)
@@ -31,6 +42,10 @@ class ChildRef:
     @property
     def label(self) -> str:
         return str(self.action) if self.action is not None else self.subtask.label  # type: ignore[union-attr]
+
+
+#: What :meth:`GroundedSubtask.observe` gives: (abstract state, ending, applicable children).
+Observation = tuple[Hashable, Ending, tuple[ChildRef, ...]]
 
 
 @dataclass
@@ -78,6 +93,10 @@ class GroundedSubtask:
                 tuple(self._bind(e, env, ["state", name]) for name, e in spec.features)
             )
         self.options = list(self._expand(grounder, env))
+        #: ground state values -> observation (see :meth:`observe`), bounded by the grounder
+        self._seen: dict[tuple[Any, ...], Observation] = {}
+        #: each distinct tuple of applicable children, kept once (see :meth:`observe`)
+        self._child_sets: dict[tuple[ChildRef, ...], tuple[ChildRef, ...]] = {}
 
     def _bind(self, expr: Expr, env: dict[str, Any], where: list[object]) -> Compiled:
         """Bind ``expr`` to the task; what only the task can reveal (``passenger`` naming a
@@ -152,8 +171,36 @@ class GroundedSubtask:
             out.append(ref)
         return out
 
+    def observe(self, state: State) -> Observation:
+        """``(abstract(state), ending(state), children)``, memoised per ground state.
+
+        ``children`` is empty unless the subtask is running; equal tuples of children are
+        one object, so a caller may key its own per-tuple work by ``id`` (while it keeps
+        the tuple).
+        """
+        found = self._seen.get(state.values)
+        if found is None:
+            ending = self.ending(state)
+            children: tuple[ChildRef, ...] = ()
+            if ending is Ending.RUNNING:
+                listed = tuple(self.children(state))
+                sets = self._child_sets
+                children = sets.get(listed)  # type: ignore[assignment]
+                if children is None:
+                    if len(sets) >= _MAX_CHILD_SETS:
+                        sets.clear()
+                    children = sets[listed] = listed
+            found = (self.abstract(state), ending, children)
+            self._grounder.remember(self._seen, state.values, found)
+        return found
+
     def __repr__(self) -> str:
         return f"GroundedSubtask({self.label})"
+
+
+#: Distinct tuples of children kept per subtask before they are started afresh (in practice
+#: a hierarchy's ``when`` conditions make a handful).
+_MAX_CHILD_SETS = 10_000
 
 
 def _whole_state(state: State) -> Hashable:
@@ -192,11 +239,38 @@ def _loop_environments(
 class Grounder:
     """Grounds a hierarchy on one task, creating each grounded subtask once."""
 
-    def __init__(self, hierarchy: Hierarchy, task: Task) -> None:
+    def __init__(
+        self,
+        hierarchy: Hierarchy,
+        task: Task,
+        observation_cache: int = OBSERVATION_CACHE_SIZE,
+    ) -> None:
+        if observation_cache < 0:
+            raise ValueError(f"observation_cache must be >= 0, got {observation_cache}")
         self.hierarchy = hierarchy
         self.task = task
         self._cache: dict[tuple[str, tuple[Any, ...]], GroundedSubtask] = {}
+        self.observation_cache = observation_cache
+        #: (memo, key) of every memoised observation, oldest first
+        self._remembered: deque[tuple[dict[Any, Any], Any]] = deque()
         self.root = self.ground(hierarchy.root, ())
+
+    def remember(self, memo: dict[Any, Any], key: Any, value: Any) -> None:
+        """Store ``memo[key] = value``, evicting the oldest entries over the bound."""
+        limit = self.observation_cache
+        if not limit:
+            return
+        remembered = self._remembered
+        if len(remembered) >= limit:
+            old_memo, old_key = remembered.popleft()
+            del old_memo[old_key]
+        memo[key] = value
+        remembered.append((memo, key))
+
+    @property
+    def memoised(self) -> int:
+        """How many observations are memoised now."""
+        return len(self._remembered)
 
     def ground(self, name: str, args: tuple[Any, ...]) -> GroundedSubtask:
         key = (name, args)
