@@ -3,8 +3,9 @@
     python docs/refresh_outputs.py
 
 tests/test_docs.py fails when a quoted output goes stale; this rewrites the
-``<!-- checked-output -->`` blocks (excerpts are left for a person to edit). Commands run
-from the repository root with only the built-in plugins, as the test runs them.
+``<!-- checked-output -->`` blocks (excerpts are left for a person to edit) and the output
+of each ``<!-- checked-python -->`` example. Commands run from the repository root with only
+the built-in plugins, as the test runs them.
 """
 
 from __future__ import annotations
@@ -36,9 +37,33 @@ def run(command: str) -> str:
     return (done.stdout + done.stderr).replace(str(ROOT), SHOWN_ROOT).rstrip("\n")
 
 
+#: A ```python block after ``<!-- checked-python -->``, then a ```text block of what it prints.
+PYTHON_BLOCK = re.compile(
+    r"(<!-- checked-python -->\s*\n```python\n)(.*?\n)(```\s*\n```text\n)(.*?)(```)", re.S
+)
+
+
+def run_python(code: str) -> str:
+    """What a Python example prints (stdout, then stderr), run as the tests run it."""
+    done = subprocess.run(
+        [sys.executable, "-c", code],
+        capture_output=True,
+        text=True,
+        cwd=ROOT,
+        env={**os.environ, "PALM_PLUGINS": f"{BUILT_INS},cleanup"},
+        timeout=300,
+    )
+    return (done.stdout + done.stderr).replace(str(ROOT), SHOWN_ROOT).rstrip("\n")
+
+
+def _pasted(output: str) -> str:
+    return f"{output}\n" if output else ""
+
+
 def refresh(page: Path) -> bool:
     text = page.read_text(encoding="utf-8")
     new = BLOCK.sub(lambda m: f"{m[1]}{m[2]}\n{run(m[2][2:])}{m[4]}", text)
+    new = PYTHON_BLOCK.sub(lambda m: f"{m[1]}{m[2]}{m[3]}{_pasted(run_python(m[2]))}{m[5]}", new)
     if new != text:
         page.write_text(new, encoding="utf-8")
     return new != text

@@ -9,7 +9,9 @@ A fenced block right after ``<!-- checked-output -->`` starts with a ``$ palm ..
 holds exactly what that command prints (stdout, then stderr); after ``<!-- checked-excerpt -->``
 its lines must appear in that order in the output.  The commands run from the repository root
 with only the built-in plugins loaded, so other installed plugins cannot change them; the
-docs show the repository's path as ``.``.  ``python docs/refresh_outputs.py`` re-pastes them.
+docs show the repository's path as ``.``.  A ```python block after ``<!-- checked-python -->``
+must print the ```text block that follows it.  ``python docs/refresh_outputs.py`` re-pastes
+them.
 """
 
 from __future__ import annotations
@@ -178,6 +180,36 @@ def test_checked_output_is_current(page: str, mode: str, command: str, expected:
         lines = iter(actual.splitlines())
         for line in expected.splitlines():
             assert any(line == have for have in lines), f"{hint} (missing: {line!r})"
+
+
+def _python_blocks() -> list[tuple[str, str, str]]:
+    refresh = _refresh_outputs()
+    return [
+        (page.name, m[2], m[4])
+        for page in PAGES
+        for m in refresh.PYTHON_BLOCK.finditer(page.read_text(encoding="utf-8"))
+    ]
+
+
+def _refresh_outputs():
+    """docs/refresh_outputs.py, whose runner the checks share."""
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location("refresh_outputs", DOCS / "refresh_outputs.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+@pytest.mark.parametrize(("page", "code", "expected"), _python_blocks(), ids=lambda v: str(v)[:40])
+def test_python_example_prints_what_the_docs_say(page: str, code: str, expected: str) -> None:
+    """A ```python block after ``<!-- checked-python -->`` prints the ```text block after it."""
+    if "gymnasium" in code:
+        pytest.importorskip("gymnasium")
+    actual = _refresh_outputs().run_python(code)
+    assert actual == expected.rstrip("\n"), (
+        f"docs/{page}: an example's printed output is stale; run `python docs/refresh_outputs.py`"
+    )
 
 
 def test_broken_example_fails_with_exit_status_2(capsys) -> None:

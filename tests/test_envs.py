@@ -78,6 +78,17 @@ def test_ids_mirror_the_presets() -> None:
         assert (preset["domain"], preset["options"]) == (env.domain, env.options), env.id
 
 
+def test_the_docs_list_every_id() -> None:
+    from pathlib import Path
+
+    page = Path(__file__).resolve().parent.parent / "docs" / "gymnasium.md"
+    text = page.read_text(encoding="utf-8")
+    for env in ENV_IDS:
+        options = ", ".join(f"{k}={v!r}" for k, v in env.options.items())
+        assert f"| `{env.id}` | `{env.domain}` | {options} |" in text, env.id
+    assert f"`{GENERIC_ID}`" in text
+
+
 # --------------------------------------------------------------------------- seeds and episodes
 
 
