@@ -75,6 +75,13 @@ def _parser() -> argparse.ArgumentParser:
     parser.add_argument(
         "--strict", action="store_true", help="treat a plugin that fails to load as an error"
     )
+    from palm_framework import PLUGIN_API, __version__
+
+    parser.add_argument(
+        "--version",
+        action="version",
+        version=f"palm {__version__} (plugin API {PLUGIN_API[0]}.{PLUGIN_API[1]})",
+    )
     sub = parser.add_subparsers(dest="command", required=True)
 
     run = sub.add_parser("run", help="run experiment files or built-in presets")
@@ -87,6 +94,7 @@ def _parser() -> argparse.ArgumentParser:
     run.add_argument("--trials", type=int, help="override the number of trials")
     run.add_argument("--episodes", type=int, help="override the episodes per trial")
     run.add_argument("--seed", type=int, help="override the seed")
+    _option_argument(run, "over the experiment's (its trials' tasks; pretraining keeps its own)")
     run.add_argument("--agents", help="comma-separated agent labels to run (default all)")
     run.add_argument("--out", type=Path, help="results folder (default runs/NAME-TIME)")
     run.add_argument("--quiet", action="store_true", help="no progress bars or lines")
@@ -184,6 +192,7 @@ def _parser() -> argparse.ArgumentParser:
     optimum = sub.add_parser("optimum", help="exact optimal expected steps: flat and per hierarchy")
     optimum.add_argument("experiment", nargs="?", default=DEFAULT_EXPERIMENT)
     optimum.add_argument("--trial", type=_natural, default=0, help="whose task (default 0)")
+    _option_argument(optimum, "over the experiment's")
     _limit_arguments(optimum)
     optimum.set_defaults(handler=_cmd_optimum)
 
@@ -215,13 +224,7 @@ def _parser() -> argparse.ArgumentParser:
         default="task",
         help="task: each task's own start; reachable: a random state reachable from it",
     )
-    demos.add_argument(
-        "--option",
-        action="append",
-        default=[],
-        metavar="KEY=VALUE",
-        help="a domain option (JSON value) over the experiment's, e.g. --option passengers=2",
-    )
+    _option_argument(demos, "over the experiment's")
     demos.set_defaults(handler=_cmd_demos)
 
     plot = sub.add_parser("plot", help="draw a run's learning curves; write its summary table")
@@ -256,18 +259,28 @@ def _parser() -> argparse.ArgumentParser:
     from palm_framework.discovery.commands import add_commands as add_discovery_commands
 
     add_discovery_commands(sub)  # learn-hierarchy, convert
+    from palm_framework.testing.command import add_commands as add_check_commands
+
+    add_check_commands(sub)  # check
     return parser
 
 
 def _task_arguments(parser: argparse.ArgumentParser) -> None:
+    _option_argument(parser)
+    parser.add_argument("--seed", type=_natural, default=0, help="seed of the task drawn")
+
+
+def _option_argument(parser: argparse.ArgumentParser, over: str = "") -> None:
+    """``--option KEY=VALUE`` (repeatable), read by :func:`_option_values`: one definition
+    for every command that takes domain options."""
     parser.add_argument(
         "--option",
         action="append",
         default=[],
         metavar="KEY=VALUE",
-        help="a domain option (JSON value), e.g. --option passengers=2",
+        help=f"a domain option (JSON value){' ' + over if over else ''}, "
+        "e.g. --option passengers=2",
     )
-    parser.add_argument("--seed", type=_natural, default=0, help="seed of the task drawn")
 
 
 def _natural(text: str) -> int:
@@ -506,10 +519,12 @@ def _kept(out: Path) -> str:
 
 def _experiment_to_run(args: argparse.Namespace, registry: Any) -> Any:
     """The experiment named on the command line, with the command line's changes."""
+    from palm_framework.discovery.recording import with_options
     from palm_framework.experiments.config import LoadModels, attach_models, load_experiment
 
     agents = args.agents.split(",") if args.agents else None
     experiment = load_experiment(args.experiment or DEFAULT_EXPERIMENT, registry, agents)
+    experiment = with_options(experiment, _option_values(getattr(args, "option", [])))
     if args.load_subtasks and args.load_models is None:
         raise ProblemsError(
             [
@@ -564,6 +579,7 @@ def _resumed_experiment(args: argparse.Namespace, registry: Any) -> Any:
         ("--out", str(args.out), args.out is None or args.out.resolve() == folder.resolve()),
         ("--load-models", str(args.load_models), args.load_models is None),
         ("--load-subtasks", str(args.load_subtasks), args.load_subtasks is None),
+        ("--option", " ".join(getattr(args, "option", [])), not getattr(args, "option", [])),
     ]  # fmt: skip
     conflicts = [
         Problem(
@@ -813,11 +829,13 @@ def _cmd_demos(args: argparse.Namespace) -> int:
 
 def _cmd_optimum(args: argparse.Namespace) -> int:
     from palm_framework.analysis.optimal import optimum_report
+    from palm_framework.discovery.recording import with_options
     from palm_framework.experiments.config import load_experiment
     from palm_framework.experiments.runner import trial_task
 
     registry = _registry(args)
     experiment = load_experiment(args.experiment, registry)
+    experiment = with_options(experiment, _option_values(args.option))
     _check_states(experiment, args.trial)
     task = trial_task(experiment, args.trial)
     hierarchies = {a.spec.label: a.hierarchy for a in experiment.agents if a.hierarchy is not None}

@@ -34,6 +34,7 @@ import pluggy
 from pydantic import BaseModel, ValidationError
 
 from palm_framework import hookspecs
+from palm_framework.plugin_api import api_problem
 
 __all__ = [
     "ENTRY_POINT_GROUP",
@@ -410,6 +411,10 @@ class _Loader:
             self.problem(
                 name, package, f"cannot load {candidate.source}: {_describe_exception(exc)}"
             )
+            return
+        refused = api_problem(plugin)
+        if refused is not None:  # a plugin written for another plugin API: not registered
+            self.problem(name, package, refused)
             return
         try:
             self.manager.register(plugin, name=name)

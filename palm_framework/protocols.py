@@ -60,12 +60,20 @@ class PrimitiveSpec:
 
 @dataclass(frozen=True)
 class HelperSpec:
-    """A function a domain lends to hierarchy expressions; ``params`` name its arguments."""
+    """A function a domain lends to hierarchy expressions; ``params`` name its arguments.
+
+    ``returns`` and each of ``param_types`` is a type as attributes have them (``int``,
+    ``bool``, ``str``, ``float``, ``any``, ``tuple``) or an object class name.  With
+    ``param_types`` (one per parameter) ``palm validate`` refuses an argument of the wrong
+    type, and ``palm check`` can call the helper to check what it returns; empty means
+    untyped (any argument accepted).
+    """
 
     name: str
     params: tuple[str, ...]
     doc: str = ""
     returns: str = "any"
+    param_types: tuple[str, ...] = ()
 
 
 @runtime_checkable

@@ -466,40 +466,68 @@ class CleanupDomain:
         "pull": PrimitiveSpec("pull", doc="Swap cells with the faced block and turn to face it."),
     }
     helpers: Mapping[str, HelperSpec] = {
-        "dx": HelperSpec("dx", ("direction",), doc="The x step of a direction.", returns="int"),
-        "dy": HelperSpec("dy", ("direction",), doc="The y step of a direction.", returns="int"),
+        "dx": HelperSpec(
+            "dx",
+            ("direction",),
+            doc="The x step of a direction.",
+            returns="int",
+            param_types=("str",),
+        ),
+        "dy": HelperSpec(
+            "dy",
+            ("direction",),
+            doc="The y step of a direction.",
+            returns="int",
+            param_types=("str",),
+        ),
         "wall_at": HelperSpec(
-            "wall_at", ("x", "y"), doc="Whether (x, y) is a wall (or off the grid).", returns="bool"
+            "wall_at",
+            ("x", "y"),
+            doc="Whether (x, y) is a wall (or off the grid).",
+            returns="bool",
+            param_types=("int", "int"),
         ),
         "block_at": HelperSpec(
-            "block_at", ("x", "y"), doc="The block on (x, y), or None.", returns="block"
+            "block_at",
+            ("x", "y"),
+            doc="The block on (x, y), or None.",
+            returns="block",
+            param_types=("int", "int"),
         ),
         "room_of": HelperSpec(
             "room_of",
             ("x", "y"),
             doc="The room (x, y) is strictly inside, or None.",
             returns="room",
+            param_types=("int", "int"),
         ),
         "in_room": HelperSpec(
             "in_room",
             ("x", "y", "r"),
             doc="Whether (x, y) is strictly inside room r.",
             returns="bool",
+            param_types=("int", "int", "room"),
         ),
         "adjacent": HelperSpec(
             "adjacent",
             ("x", "y", "x2", "y2"),
             doc="Whether two cells are 4-neighbours.",
             returns="bool",
+            param_types=("int", "int", "int", "int"),
         ),
         "is_target": HelperSpec(
-            "is_target", ("b",), doc="Whether block b is a bag or a backpack.", returns="bool"
+            "is_target",
+            ("b",),
+            doc="Whether block b is a bag or a backpack.",
+            returns="bool",
+            param_types=("block",),
         ),
         "in_color_room": HelperSpec(
             "in_color_room",
             ("b",),
             doc="Whether block b stands in a room of its own color.",
             returns="bool",
+            param_types=("block",),
         ),
         "can_move": HelperSpec(
             "can_move",
@@ -507,6 +535,7 @@ class CleanupDomain:
             doc="Whether moving that way changes the agent's cell: no wall, and a block "
             "there has an open cell behind it.",
             returns="bool",
+            param_types=("str",),
         ),
         "faced_x": HelperSpec("faced_x", (), doc="x of the cell the agent faces.", returns="int"),
         "faced_y": HelperSpec("faced_y", (), doc="y of the cell the agent faces.", returns="int"),

@@ -625,13 +625,18 @@ class TaxiDomain:
     }
     helpers: Mapping[str, HelperSpec] = {
         "depot_at": HelperSpec(
-            "depot_at", ("x", "y"), doc="The depot on cell (x, y), or None.", returns="depot"
+            "depot_at",
+            ("x", "y"),
+            doc="The depot on cell (x, y), or None.",
+            returns="depot",
+            param_types=("int", "int"),
         ),
         "passenger_at_goal": HelperSpec(
             "passenger_at_goal",
             ("p",),
             doc="Whether passenger p is out of the taxi on its goal depot.",
             returns="bool",
+            param_types=("passenger",),
         ),
     }
 
@@ -707,7 +712,11 @@ class FuelTaxiDomain(TaxiDomain):
     helpers: Mapping[str, HelperSpec] = {
         **TaxiDomain.helpers,
         "at_station": HelperSpec(
-            "at_station", ("x", "y"), doc="Whether (x, y) is the fuel station.", returns="bool"
+            "at_station",
+            ("x", "y"),
+            doc="Whether (x, y) is the fuel station.",
+            returns="bool",
+            param_types=("int", "int"),
         ),
     }
 

@@ -585,6 +585,17 @@ def parse(text: str, scope: Scope, expect: str | None = None, where: str = "") -
     return expr
 
 
+def mismatch(expected: str, got: str) -> bool:
+    """Whether a value of static type ``got`` surely cannot fill a parameter of ``expected``
+    (a subtask's, a primitive's or a typed helper's)."""
+    if UNCHECKED in (expected, got) or "any" in (expected, got) or expected == got:
+        return False
+    if expected == "float" and got == "int":
+        return False
+    # an object fits a str parameter: its name is a string
+    return not (expected == "str" and got not in VALUE_TYPES and got not in ("none", "tuple"))
+
+
 def with_article(kind: str) -> str:
     """``int`` -> ``an int``, ``passenger`` -> ``a passenger``, ``none`` -> ``None``."""
     if kind == "none":
@@ -888,7 +899,25 @@ class _Checker:
         for arg, param, expr in zip(node.args, helper.params, args, strict=True):
             if expr.type == "none":
                 raise self.fail(arg, f"{name}() cannot take None (its argument {param!r})")
+        self._check_helper_types(name, helper, node.args, args)
         return HelperCall(name, args, helper.returns)
+
+    def _check_helper_types(
+        self, name: str, helper: HelperSpec, nodes: list[ast.expr], args: tuple[Expr, ...]
+    ) -> None:
+        """Refuse an argument whose static type cannot fill the helper's declared
+        ``param_types`` (an untyped helper, or a type it does not know, accepts anything)."""
+        types = tuple(helper.param_types or ())
+        if len(types) != len(helper.params):
+            return
+        known = (*VALUE_TYPES, "tuple", *self.scope.classes)
+        for node, param, kind, expr in zip(nodes, helper.params, types, args, strict=True):
+            if kind in known and mismatch(kind, expr.type):
+                raise self.fail(
+                    node,
+                    f"{name}() takes {with_article(kind)} as {param!r}; "
+                    f"{_source(node)!r} is {with_article(expr.type)}",
+                )
 
     def visit_ListComp(self, node: ast.ListComp) -> Expr:
         return self._quantifier("tuple", node)

@@ -35,6 +35,7 @@ from palm_framework.hierarchy.expressions import (
     Literal,
     Scope,
     Variable,
+    mismatch,
     parse,
     suggest,
     with_article,
@@ -47,6 +48,7 @@ from palm_framework.hierarchy.schema import (
     PseudoRewardSpec,
     SubtaskSpec,
 )
+from palm_framework.hierarchy.static_checks import check_subtasks
 from palm_framework.plugins import validate_settings
 from palm_framework.protocols import Domain, PseudoRewards
 
@@ -410,6 +412,10 @@ class _Checker:
             if checked is not None:
                 subtasks[name] = checked
         order = check_graph(spec, self.file, self.problems, unreachable=not self.broken)
+        notes: list[Problem] = []
+        if not self.problems and domain is not None:
+            errors, notes = check_subtasks(subtasks, domain.classes, self.file)
+            self.problems.extend(errors)
         if self.problems or domain is None:
             raise ProblemsError(self.problems)
         return Hierarchy(
@@ -421,7 +427,7 @@ class _Checker:
             self.file,
             spec,
             order,
-            _undiscounted(subtasks, self.file),
+            [*_undiscounted(subtasks, self.file), *notes],
         )
 
     def domain(self) -> Domain | None:
@@ -634,7 +640,7 @@ class _Checker:
             if expr is None:
                 continue
             known_kind = kind in domain.classes or kind in VALUE_TYPES
-            if known_kind and _mismatch(kind, expr.type):
+            if known_kind and mismatch(kind, expr.type):
                 self.problem(
                     [*path, "args", param],
                     f"{child.task!r} expects {with_article(kind)} for {param!r}, "
@@ -727,16 +733,6 @@ def _undiscounted(subtasks: Mapping[str, CheckedSubtask], file: str) -> list[Pro
             "or a subtask may wander for ever",
         )
     ]
-
-
-def _mismatch(expected: str, got: str) -> bool:
-    """Whether a value of static type ``got`` surely cannot fill a parameter of ``expected``."""
-    if "any" in (expected, got) or expected == got:
-        return False
-    if expected == "float" and got == "int":
-        return False
-    # an object fits a str parameter: its name is a string
-    return not (expected == "str" and got not in VALUE_TYPES and got not in ("none", "tuple"))
 
 
 def primitive_parameters(classes: tuple[str, ...]) -> dict[str, str]:

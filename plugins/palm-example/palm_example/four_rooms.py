@@ -300,10 +300,18 @@ class FourRoomsDomain:
     }
     helpers: Mapping[str, HelperSpec] = {
         "room_of": HelperSpec(
-            "room_of", ("x", "y"), doc="The room of cell (x, y), or None.", returns="room"
+            "room_of",
+            ("x", "y"),
+            doc="The room of cell (x, y), or None.",
+            returns="room",
+            param_types=("int", "int"),
         ),
         "in_hallway": HelperSpec(
-            "in_hallway", ("x", "y"), doc="Whether (x, y) is a hallway cell.", returns="bool"
+            "in_hallway",
+            ("x", "y"),
+            doc="Whether (x, y) is a hallway cell.",
+            returns="bool",
+            param_types=("int", "int"),
         ),
     }
 
