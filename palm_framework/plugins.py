@@ -211,7 +211,12 @@ class PluginRegistry:
             raise UnknownPluginError(kind, name, table) from None
 
     def domain(self, name: str) -> Any:
-        """The domain class registered as ``name``."""
+        """The domain class registered as ``name``; ``gym:<id>``, unless registered, is the
+        Gymnasium environment ``<id>`` (:mod:`palm_framework.gym`; a LookupError without it)."""
+        if name.startswith("gym:") and name not in self.domains:
+            from palm_framework.gym.domain import domain_class
+
+            return domain_class(name[len("gym:") :])
         return self.get("domain", name).obj
 
     def planner(self, name: str) -> Any:

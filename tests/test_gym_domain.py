@@ -1,0 +1,323 @@
+"""Gymnasium -> PALM (palm_framework.gym): a Gymnasium env as a PALM domain.
+
+The adapters' classes and helpers against Gymnasium's own decoding, seeding, the split of
+``terminated`` into goal and failure, truncation as the step cap, the exact model from the
+``P`` table and the yardstick computed from it, a pure simulator through the generic
+adapter, and short PALM runs that reach the goal."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+gymnasium = pytest.importorskip("gymnasium")
+
+from palm_framework.errors import ProblemsError, RunError  # noqa: E402
+from palm_framework.experiments.config import check_experiment  # noqa: E402
+from palm_framework.experiments.runner import (  # noqa: E402
+    read_rows,
+    run_experiment,
+    trial_task,
+)
+from palm_framework.gym import GenericAdapter, GymTask, ModelGymTask  # noqa: E402
+from palm_framework.gym.optimum import optimal_values, start_mean  # noqa: E402
+from palm_framework.gym.toy_text import (  # noqa: E402
+    CliffWalkingAdapter,
+    FrozenLakeAdapter,
+    TaxiAdapter,
+)
+from palm_framework.hierarchy.loader import check_hierarchy  # noqa: E402
+from palm_framework.plugins import default_registry  # noqa: E402
+from palm_framework.state import Action  # noqa: E402
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def task_of(env_id: str, seed: int = 0, **options) -> GymTask:
+    domain_cls = default_registry().domain(f"gym:{env_id}")
+    opts = domain_cls.Options.model_validate(options)
+    return domain_cls().sample_task(opts, np.random.default_rng(seed))
+
+
+# --------------------------------------------------------------------------- Corridor
+
+
+class Corridor(gymnasium.Env):
+    """A pure simulator (no P table): cells 0..n-1, action 1 right, 0 left; the right end
+    terminates with reward 1, the left end (after the start) with -1.  Observations
+    MultiDiscrete ([cell, steps taken capped at 3]) when ``multi``."""
+
+    def __init__(self, n: int = 5, multi: bool = False) -> None:
+        self.n, self.multi = n, multi
+        self.action_space = gymnasium.spaces.Discrete(2)
+        self.observation_space = (
+            gymnasium.spaces.MultiDiscrete([n, 4]) if multi else gymnasium.spaces.Discrete(n)
+        )
+
+    def _obs(self):
+        return np.array([self.cell, min(self.t, 3)]) if self.multi else self.cell
+
+    def reset(self, *, seed=None, options=None):
+        super().reset(seed=seed)
+        self.cell, self.t = 1 + int(self.np_random.integers(self.n - 2)), 0
+        return self._obs(), {}
+
+    def step(self, action):
+        slip = self.np_random.random() < 0.1
+        self.cell += (1 if action == 1 else -1) * (-1 if slip else 1)
+        self.t += 1
+        done = self.cell in (0, self.n - 1)
+        reward = (1.0 if self.cell == self.n - 1 else -1.0) if done else 0.0
+        return self._obs(), reward, done, False, {}
+
+
+gymnasium.register("PalmTestCorridor-v0", entry_point=Corridor, max_episode_steps=50)
+
+CORRIDOR_HIERARCHY = {
+    "name": "corridor-flat",
+    "domain": "gym:PalmTestCorridor-v0",
+    "root": "root",
+    "subtasks": {
+        "root": {
+            "goal": "obs.terminated and obs.value == 4",
+            "failure": "obs.terminated and obs.value == 0",
+            "state": "*",
+            "children": [{"task": "a0"}, {"task": "a1"}],
+        }
+    },
+}
+
+
+# --------------------------------------------------------------------------- adapters
+
+
+def test_taxi_adapter_decodes_every_state_as_gymnasium_does() -> None:
+    task = task_of("Taxi-v4")
+    adapter = task.adapter
+    assert isinstance(adapter, TaxiAdapter) and isinstance(task, ModelGymTask)
+    u = task.env.unwrapped
+    names = ["R", "G", "Y", "B"]
+    for s in range(500):
+        row, col, pass_loc, dest = u.decode(s)
+        state = adapter.state_of(s, False)
+        assert state.get("taxi", "x") == col and state.get("taxi", "y") == 4 - row
+        assert state.get("p0", "goal") == names[dest]
+        assert state.get("p0", "in_taxi") == (pass_loc == 4)
+        if pass_loc < 4:
+            r, c = u.locs[pass_loc]
+            assert (state.get("p0", "x"), state.get("p0", "y")) == (c, 4 - r)
+        assert adapter.index(state) == s
+        # the episode ends exactly where Gymnasium's drop-off terminates: passenger at goal
+        assert adapter.is_terminal(state) == (pass_loc == dest)
+    assert task.static_objects["depot"]["R"] == {"x": 0, "y": 4}
+    assert task.static_objects["depot"]["B"] == {"x": 3, "y": 0}
+    state = adapter.state_of(u.encode(4, 3, 4, 3), False)  # riding, on B, goal B
+    assert task.helper("depot_at")(state, 3, 0) == "B"
+    assert task.helper("depot_at")(state, 2, 2) is None
+    assert not task.helper("passenger_at_goal")(state, "p0")
+    nxt, reward, done = task.step(state, Action("putdown", ("p0",)), np.random.default_rng(0))
+    assert (reward, done) == (20.0, True) and task.helper("passenger_at_goal")(nxt, "p0")
+    assert "T" in task.render(task.initial_state())
+
+
+def test_taxi_primitives_are_gymnasiums_actions() -> None:
+    task = task_of("Taxi-v4")
+    u = task.env.unwrapped
+    start = task.adapter.state_of(u.encode(2, 2, 0, 1), False)
+    rng = np.random.default_rng(0)
+    moved = {a.name: task.step(start, a, rng) for a in task.actions(start)}
+    assert moved["north"][0].get("taxi", "y") == 3 and moved["south"][0].get("taxi", "y") == 1
+    assert moved["east"][0].get("taxi", "x") == 3 and moved["west"][0].get("taxi", "x") == 1
+    assert moved["pickup"][1] == -10.0 and moved["putdown"][1] == -10.0  # both illegal here
+
+
+def test_frozen_lake_and_cliff_walking_adapters() -> None:
+    lake = task_of("FrozenLake-v1")
+    assert isinstance(lake.adapter, FrozenLakeAdapter)
+    tile = lake.helper("tile")
+    start = lake.initial_state()
+    assert start.as_dict() == {"agent": {"row": 0, "col": 0}}
+    assert [tile(start, 1, c) for c in range(4)] == ["F", "H", "F", "H"]
+    hole, goal = lake.adapter.state_of(5, True), lake.adapter.state_of(15, True)
+    assert lake.is_terminal(hole) and lake.is_failure(hole)
+    assert lake.is_terminal(goal) and not lake.is_failure(goal)
+    assert not lake.is_terminal(start)
+    cliff = task_of("CliffWalking-v1")
+    assert isinstance(cliff.adapter, CliffWalkingAdapter)
+    tile = cliff.helper("tile")
+    s = cliff.initial_state()
+    assert s.as_dict() == {"agent": {"row": 3, "col": 0}}
+    assert (tile(s, 3, 0), tile(s, 3, 5), tile(s, 3, 11), tile(s, 0, 0)) == ("S", "C", "G", ".")
+    nxt, reward, done = cliff.step(s, Action("east"), np.random.default_rng(0))
+    assert (nxt, reward, done) == (s, -100.0, False)  # the cliff: back to the start
+    assert cliff.step_cap == 100000  # no TimeLimit: the default cap
+
+
+def test_generic_adapter_for_discrete_and_multidiscrete_observations() -> None:
+    task = task_of("PalmTestCorridor-v0")
+    assert isinstance(task.adapter, GenericAdapter) and type(task) is GymTask
+    assert not hasattr(task, "transitions")  # a pure simulator
+    domain = default_registry().domain("gym:PalmTestCorridor-v0")()
+    assert list(domain.primitives) == ["a0", "a1"]
+    assert dict(domain.classes["obs"].attributes) == {"value": "int", "terminated": "bool"}
+    multi = task_of("PalmTestCorridor-v0", multi=True)
+    assert multi.layout.attributes["obs"] == ("v0", "v1", "terminated")
+    s = multi.initial_state()
+    nxt, _, _ = multi.step(s, Action("a1"), np.random.default_rng(0))
+    assert nxt.get("obs", "v1") == 1
+    assert nxt.get("obs", "terminated") == (nxt.get("obs", "v0") in (0, 4))
+    # the simulator steps only from its current state
+    with pytest.raises(RunError, match="steps only from its current state"):
+        multi.step(s, Action("a1"), np.random.default_rng(0))
+
+
+def test_unknown_ids_options_and_spaces_are_clear_errors() -> None:
+    registry = default_registry()
+    with pytest.raises(LookupError, match="did you mean 'gym:Taxi-v4'"):
+        registry.domain("gym:Taxi-v9")
+    with pytest.raises(LookupError, match="Discrete or MultiDiscrete"):
+        registry.domain("gym:Blackjack-v1")
+    data = {
+        "name": "bad",
+        "domain": "gym:Taxi-v4",
+        "options": {"is_rainyy": True},
+        "agents": [{"label": "et", "hierarchy": "gym-taxi-et"}],
+    }
+    with pytest.raises(ProblemsError, match=r"takes no option 'is_rainyy'.*is_rainy"):
+        check_experiment(data, "bad.json", registry)
+
+
+# --------------------------------------------------------------------------- seeding
+
+
+def test_tasks_and_their_steps_flow_from_the_seeds() -> None:
+    a, b = (task_of("Taxi-v4", 3, is_rainy=True) for _ in range(2))
+    assert a.initial_state() == b.initial_state()
+    starts = {task_of("Taxi-v4", seed).initial_state() for seed in range(8)}
+    assert len(starts) > 1  # the trial's seed draws its start
+    assert a.initial_state() == a.initial_state()  # the same start every episode
+
+    def walk(task: GymTask, seed: int) -> list:
+        rng, state, out = np.random.default_rng(seed), task.initial_state(), []
+        for _ in range(30):
+            state, _, done = task.step(state, Action("north"), rng)
+            out.append(state)
+            if done:
+                break
+        return out
+
+    assert walk(a, 1) == walk(b, 1)
+    assert walk(a, 1) != walk(a, 2)  # the agent's environment stream decides the rain
+    fresh = [a.sample_start(np.random.default_rng(9)) for _ in range(2)]
+    assert fresh[0] == fresh[1]
+    assert len({a.sample_start(np.random.default_rng(k)) for k in range(10)}) > 1
+
+
+def test_truncation_is_the_step_cap() -> None:
+    task = task_of("FrozenLake-v1", max_episode_steps=3)
+    assert task.step_cap == 3
+    state, rng = task.initial_state(), np.random.default_rng(0)
+    for _ in range(3):
+        state, _, done = task.step(state, Action("west"), rng)  # into the wall: never ends
+        assert not done
+    with pytest.raises(RunError, match="truncated the episode at step 3"):
+        task.step(state, Action("west"), rng)
+    task.initial_state()  # a reset starts a new episode
+    task.step(task.initial_state(), Action("west"), rng)
+
+
+# --------------------------------------------------------------------------- exact model
+
+
+def test_transitions_are_the_p_table_and_dry_taxi_optimum() -> None:
+    rainy = task_of("Taxi-v4", is_rainy=True)
+    u = rainy.env.unwrapped
+    s = u.encode(2, 2, 0, 1)
+    outs = rainy.transitions(rainy.adapter.state_of(s, False), Action("north"))
+    expected = {
+        (u.encode(1, 2, 0, 1), 0.8),
+        (u.encode(2, 1, 0, 1), 0.1),
+        (u.encode(2, 3, 0, 1), 0.1),
+    }
+    assert {(rainy.adapter.index(n), round(p, 10)) for p, n, r in outs} == expected
+    assert all(r == -1.0 for _, _, r in outs)
+    starts = rainy.start_distribution()
+    assert len(starts) == 300 and abs(sum(p for p, _ in starts) - 1.0) < 1e-12
+    assert not task_of("Taxi-v4", fickle_passenger=True).adapter.has_exact_model()
+    dry = gymnasium.make("Taxi-v4")
+    assert round(start_mean(dry, optimal_values(dry.unwrapped.P)), 10) == 7.93
+
+
+def test_optimal_values_on_a_tiny_table_with_a_known_answer() -> None:
+    # state 0: 'go' costs 1 and reaches state 1, 'stay' costs 2; state 1: 'end' pays 10
+    # and terminates, 'gamble' ends (reward 0) or returns to state 0, even odds.
+    table = {
+        0: {0: [(1.0, 1, -1.0, False)], 1: [(1.0, 0, -2.0, False)]},
+        1: {0: [(1.0, 1, 10.0, True)], 1: [(0.5, 0, 0.0, False), (0.5, 1, 0.0, True)]},
+    }
+    assert np.allclose(optimal_values(table), [9.0, 10.0])
+    assert np.allclose(optimal_values(table, horizon=1), [-1.0, 10.0])
+    assert np.allclose(optimal_values(table, gamma=0.5), [4.0, 10.0])
+    # success probability of FrozenLake within its TimeLimit, as Gymnasium's registry notes
+    lake = gymnasium.make("FrozenLake-v1")
+    within = optimal_values(lake.unwrapped.P, horizon=100, reward=lambda s, n, r, t: r)
+    assert round(start_mean(lake, within), 2) == 0.74
+
+
+# --------------------------------------------------------------------------- runs
+
+
+def _run(tmp_path: Path, data: dict, name: str = "run") -> tuple[list[dict[str, str]], object]:
+    registry = default_registry()
+    experiment = check_experiment(data, str(tmp_path / f"{name}.json"), registry)
+    return read_rows(run_experiment(experiment, registry, tmp_path / name)), experiment
+
+
+def _rows(tmp_path: Path, data: dict, name: str = "run") -> list[dict[str, str]]:
+    return _run(tmp_path, data, name)[0]
+
+
+def _untimed(rows: list[dict[str, str]]) -> list[dict[str, str]]:
+    return [{k: v for k, v in r.items() if "seconds" not in k} for r in rows]
+
+
+def test_palm_et_learns_gym_taxi_to_the_goal(tmp_path: Path) -> None:
+    data = {
+        "name": "gym-taxi-short",
+        "domain": "gym:Taxi-v4",
+        "agents": [{"label": "et", "hierarchy": "gym-taxi-et"}],
+        "trials": 1,
+        "episodes": 60,
+    }
+    rows, experiment = _run(tmp_path, data)
+    task = trial_task(experiment, 0)
+    env = gymnasium.make("Taxi-v4")
+    best = optimal_values(env.unwrapped.P)[task.adapter.index(task.initial_state())]
+    last = rows[-10:]
+    assert all(r["reached_goal"] == "1" for r in last)
+    # deterministic Taxi from one start: settled on the exact optimum of that start
+    assert [float(r["reward"]) for r in last] == [best] * 10
+    assert _untimed(_rows(tmp_path, data, "again")) == _untimed(rows)
+
+
+def test_failure_written_in_the_hierarchy_splits_terminated(tmp_path: Path) -> None:
+    hierarchy = check_hierarchy(CORRIDOR_HIERARCHY, "corridor", default_registry())
+    assert hierarchy.subtasks["root"].failure is not None
+    path = tmp_path / "corridor.json"
+    path.write_text(json.dumps(CORRIDOR_HIERARCHY), encoding="utf-8")
+    data = {
+        "name": "corridor",
+        "domain": "gym:PalmTestCorridor-v0",
+        "agents": [{"label": "flat", "hierarchy": str(path)}],
+        "trials": 1,
+        "episodes": 60,
+    }
+    rows = _rows(tmp_path, data)
+    # reached_goal is the task's: every termination counts (the generic adapter cannot
+    # tell); the hierarchy's goal and failure make PALM prefer the right end
+    late = rows[-20:]
+    assert sum(float(r["reward"]) > 0 for r in late) >= 16
+    assert all(int(r["steps"]) <= 50 for r in rows)
