@@ -105,3 +105,14 @@ def test_the_same_episodes_with_the_memo_off_tiny_and_on(name, task, count) -> N
     assert episodes(name, task, 3, count) == off  # evicting all the time
     assert episodes(name, task, 1_000_000, count) == off
     assert len({steps for steps, *_ in off}) > 1  # it did learn on the way
+
+
+def test_memoised_states_counts_every_ground_state_the_agent_met() -> None:
+    task = taxi(fickle_probability=0.05)
+    agent = PalmAgent(hierarchy("taxi-expert"), task, REGISTRY, 3)
+    met = {task.initial_state().values}
+    agent.on_step = lambda stack, action, state, reward: met.add(state.values)
+    env = np.random.default_rng(5)
+    for _ in range(20):
+        agent.run_episode(env)
+    assert agent.grounder.memoised_states() == len(met) > 50

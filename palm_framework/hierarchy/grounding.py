@@ -47,6 +47,15 @@ class ChildRef:
 #: What :meth:`GroundedSubtask.observe` gives: (abstract state, ending, applicable children).
 Observation = tuple[Hashable, Ending, tuple[ChildRef, ...]]
 
+#: Which model a grounded subtask uses: its name and the arguments not shared across.
+ModelKey = tuple[str, tuple[Any, ...]]
+
+
+def model_label(key: ModelKey) -> str:
+    """A model's name in files and messages: ``navigate(R)``, or ``root``."""
+    name, args = key
+    return f"{name}({', '.join(map(str, args))})" if args else str(name)
+
 
 @dataclass
 class ChildOption:
@@ -71,7 +80,7 @@ class GroundedSubtask:
         task = grounder.task
         env = {param: value for (param, _), value in zip(spec.params, args, strict=True)}
         self.env = env
-        self.model_key: Hashable = (
+        self.model_key: ModelKey = (
             spec.name,
             tuple(
                 v
@@ -271,6 +280,14 @@ class Grounder:
     def memoised(self) -> int:
         """How many observations are memoised now."""
         return len(self._remembered)
+
+    def memoised_states(self) -> int:
+        """How many distinct ground states the memo holds (every state an agent met, while
+        fewer than ``observation_cache`` observations were made)."""
+        seen: set[Any] = set()
+        for node in self._cache.values():
+            seen.update(node._seen)
+        return len(seen)
 
     def ground(self, name: str, args: tuple[Any, ...]) -> GroundedSubtask:
         key = (name, args)
