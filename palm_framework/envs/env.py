@@ -105,7 +105,7 @@ class PalmEnv(gym.Env[Any, np.int64]):
         self.task: Task = probe
         self.state: State = probe.initial_state()
         self.steps = 0
-        self._static = self.codec.static_codes(probe)
+        self._static = tuple(self.codec.static_codes(probe))
         self._offered: object = None
 
     # ------------------------------------------------------------------ Gymnasium API
@@ -132,7 +132,7 @@ class PalmEnv(gym.Env[Any, np.int64]):
             )
         self.task, self.state, self.steps = task, start, 0
         self._offered = offered
-        self._static = self.codec.static_codes(task)
+        self._static = tuple(self.codec.static_codes(task))
         return self.codec.encode(start, self._static), self._info(start, False)
 
     def step(self, action: Any) -> tuple[Any, SupportsFloat, bool, bool, dict[str, Any]]:
@@ -159,9 +159,11 @@ class PalmEnv(gym.Env[Any, np.int64]):
     # ------------------------------------------------------------------ helpers
 
     def _info(self, state: State, terminal: bool) -> dict[str, Any]:
+        if not terminal:
+            return {"goal": False, "failure": False}
         is_failure = getattr(self.task, "is_failure", None)
-        failure = bool(terminal and callable(is_failure) and is_failure(state))
-        return {"goal": bool(terminal) and not failure, "failure": failure}
+        failure = callable(is_failure) and bool(is_failure(state))
+        return {"goal": not failure, "failure": failure}
 
     def decode(self, observation: Any) -> State:
         """The PALM state an observation shows."""

@@ -21,6 +21,9 @@ from gymnasium import spaces
 from palm_framework.protocols import DeclaresValues, Domain, Task
 from palm_framework.state import State
 
+#: States whose codes are remembered at most (then the memo starts again).
+MEMO_LIMIT = 100_000
+
 #: What the ``observation`` argument of :class:`~palm_framework.envs.PalmEnv` accepts.
 OBSERVATION_KINDS = ("multidiscrete", "dict")
 
@@ -157,6 +160,7 @@ class ObservationCodec:
                 "observation keys objects by name (use observation='multidiscrete')"
             )
         self.space = self._space()
+        self._memo: dict[State, tuple[int, ...]] = {}
 
     # ------------------------------------------------------------------ spaces
 
@@ -214,10 +218,22 @@ class ObservationCodec:
 
     # ------------------------------------------------------------------ codes
 
+    def state_codes(self, state: State) -> tuple[int, ...]:
+        """The codes of ``state``'s attributes, remembered per state (a state is hashed once,
+        and an episode revisits states: the memo makes a step's encoding one look-up)."""
+        codes = self._memo.get(state)
+        if codes is None:
+            codes = tuple(
+                c.encode(v) for c, v in zip(self.state_components, state.values, strict=True)
+            )
+            if len(self._memo) >= MEMO_LIMIT:
+                self._memo.clear()
+            self._memo[state] = codes
+        return codes
+
     def encode(self, state: State, static: Sequence[int] = ()) -> Any:
         """The observation of ``state``, with ``static`` from :meth:`static_codes`."""
-        codes = [c.encode(v) for c, v in zip(self.state_components, state.values, strict=True)]
-        codes.extend(static)
+        codes = self.state_codes(state) + tuple(static)
         if self.kind == "multidiscrete":
             return np.array(codes, dtype=np.int64)
         out: dict[str, dict[str, np.int64]] = {}
