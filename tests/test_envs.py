@@ -181,6 +181,31 @@ def test_a_vector_observation_shows_attribute_values() -> None:
     assert (shown["G.x"], shown["G.y"]) == (4, 4)  # a static depot
 
 
+def test_sampled_starts_are_reachable_and_seeded() -> None:
+    """starts='sample': a non-terminal state reachable in the task, drawn from np_random."""
+    from palm_framework.analysis.optimal import reachable_states
+
+    env = gym.make("palm/Taxi-v0", starts="sample")
+    raw = env.unwrapped
+    allowed = {s for s in reachable_states(raw.task) if not raw.task.is_terminal(s)}
+    starts = []
+    for seed in range(20):
+        obs, _ = env.reset(seed=seed)
+        assert raw.state in allowed and raw.decode(obs) == raw.state
+        starts.append(raw.state)
+    assert len(set(starts)) > 10
+    assert [raw.decode(env.reset(seed=seed)[0]) for seed in range(20)] == starts
+    fixed = gym.make("palm/Taxi-v0").unwrapped  # starts="task": the task's initial state
+    for seed in range(5):
+        fixed.reset(seed=seed)
+        assert fixed.state == fixed.task.initial_state()
+
+
+def test_starts_must_be_known() -> None:
+    with pytest.raises(ValueError, match="starts must be one of task, sample"):
+        gym.make("palm/Taxi-v0", starts="random")
+
+
 # --------------------------------------------------------------------------- ends of episodes
 
 

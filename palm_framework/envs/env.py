@@ -23,6 +23,11 @@ from palm_framework.protocols import Domain, RendersRGB, Task
 from palm_framework.state import Action, State
 
 RENDER_MODES = ("ansi", "rgb_array")
+#: Where an episode starts: the task's initial state, or a fresh draw (as an experiment's
+#: ``"starts"``).
+STARTS = ("task", "sample")
+#: Tasks whose reachable states are remembered for ``starts="sample"``, at most.
+_START_CACHE = 64
 #: The generator that draws the task the spaces are built from (never the episodes' tasks).
 _PROBE_SEED = 0
 
@@ -61,6 +66,11 @@ class PalmEnv(gym.Env[Any, np.int64]):
     domain's declared attribute values.  ``include_static`` (default True) adds the task's
     static objects, which a drawn task may vary (Cleanup's room colors).
 
+    ``starts="task"`` (the default) starts every episode from the drawn task's initial
+    state; ``"sample"`` draws a start from ``np_random``: the task's ``sample_start`` where
+    it has one, else a non-terminal state reachable from its initial state, uniformly (the
+    rule of an experiment's ``"starts": "sample"``; it needs exact transitions).
+
     ``terminated`` is the task's terminal flag; ``truncated`` comes at the task's step cap;
     ``info`` says ``goal`` and ``failure`` (the task's ``is_failure``, where it has one).
     """
@@ -74,6 +84,7 @@ class PalmEnv(gym.Env[Any, np.int64]):
         options: Mapping[str, Any] | None = None,
         observation: str = "multidiscrete",
         include_static: bool = True,
+        starts: str = "task",
         render_mode: str | None = None,
         **option_values: Any,
     ) -> None:
@@ -85,7 +96,19 @@ class PalmEnv(gym.Env[Any, np.int64]):
             raise ValueError(
                 f"render_mode must be one of {', '.join(RENDER_MODES)} or None, got {render_mode!r}"
             )
+        if starts not in STARTS:
+            raise ValueError(f"starts must be one of {', '.join(STARTS)}, got {starts!r}")
         probe = self.domain.sample_task(self.options, np.random.default_rng(_PROBE_SEED))
+        if starts == "sample" and not (
+            callable(getattr(probe, "sample_start", None))
+            or callable(getattr(probe, "transitions", None))
+        ):
+            raise ValueError(
+                f"starts='sample' needs tasks that sample their starts or have exact "
+                f"transitions; domain {self.domain.name!r}'s have neither"
+            )
+        self.starts = starts
+        self._reachable: dict[tuple[State, str], list[State]] = {}
         if render_mode == "rgb_array" and not isinstance(probe, RendersRGB):
             raise ValueError(
                 f"domain {self.domain.name!r} cannot draw pictures (its tasks have no "
@@ -122,8 +145,7 @@ class PalmEnv(gym.Env[Any, np.int64]):
             )
         task = self.domain.sample_task(self.options, self.np_random)
         self.codec.check_task(task)
-        sample_start = getattr(task, "sample_start", None)
-        start = sample_start(self.np_random) if callable(sample_start) else task.initial_state()
+        start = self._draw_start(task)
         offered = task.actions(start)
         if tuple(offered) != self.actions:
             raise ValueError(
@@ -157,6 +179,30 @@ class PalmEnv(gym.Env[Any, np.int64]):
         return None
 
     # ------------------------------------------------------------------ helpers
+
+    def _draw_start(self, task: Task) -> State:
+        if self.starts == "task":
+            return task.initial_state()
+        sample_start = getattr(task, "sample_start", None)
+        if callable(sample_start):
+            return sample_start(self.np_random)
+        states = self._start_candidates(task)
+        return states[int(self.np_random.integers(len(states)))]
+
+    def _start_candidates(self, task: Task) -> list[State]:
+        """The non-terminal states reachable in ``task``, remembered per distinct task."""
+        key = (task.initial_state(), repr(task.static_objects))
+        found = self._reachable.get(key)
+        if found is None:
+            from palm_framework.analysis.optimal import reachable_states
+
+            found = [s for s in reachable_states(task) if not task.is_terminal(s)]
+            if not found:
+                raise ValueError(f"{task.domain}: no non-terminal state to start from")
+            if len(self._reachable) >= _START_CACHE:
+                self._reachable.clear()
+            self._reachable[key] = found
+        return found
 
     def _info(self, state: State, terminal: bool) -> dict[str, Any]:
         if not terminal:
