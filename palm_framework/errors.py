@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import difflib
 import json
 import types
 import typing
@@ -11,6 +10,8 @@ from dataclasses import dataclass
 from typing import Any
 
 from pydantic import BaseModel, ValidationError
+
+from palm_framework.util.suggest import closest
 
 
 class RunError(Exception):
@@ -242,9 +243,9 @@ def _message(item: Any, keys: list[object], model: type[BaseModel] | None) -> st
         name = str(keys[-1])
         if not allowed:
             return f"unknown field {name!r}"
-        close = difflib.get_close_matches(name, allowed, n=1)
-        if close:
-            return f"unknown field {name!r}; did you mean {close[0]!r}?"
+        guess = closest(name, allowed)
+        if guess is not None:
+            return f"unknown field {name!r}; did you mean {guess!r}?"
         return f"unknown field {name!r}; allowed: {', '.join(allowed)}"
     if kind == "too_short" and item.get("ctx", {}).get("min_length") == 1:
         return "must not be empty"
@@ -274,12 +275,12 @@ def _typo_pairs(items: list[Any], located: list[Any]) -> _Typos:
         if item["type"] != "extra_forbidden" or not keys:
             continue
         candidates = missing.get(tuple(keys[:-1]), {})
-        close = difflib.get_close_matches(str(keys[-1]), list(candidates), n=1)
-        if close:
+        guess = closest(str(keys[-1]), candidates)
+        if guess is not None:
             out.messages[i] = (
-                f"unknown field {keys[-1]!r}; did you mean {close[0]!r}? (a required field)"
+                f"unknown field {keys[-1]!r}; did you mean {guess!r}? (a required field)"
             )
-            out.dropped.add(candidates.pop(close[0]))
+            out.dropped.add(candidates.pop(guess))
     return out
 
 

@@ -305,6 +305,11 @@ def test_an_unknown_domain_is_named() -> None:
         gym.make(GENERIC_ID, domain="taxy")
 
 
+def test_the_generic_id_needs_a_domain() -> None:
+    with pytest.raises(TypeError, match="PalmEnv needs a domain"):
+        gym.make(GENERIC_ID)
+
+
 def test_rgb_needs_the_capability() -> None:
     class Plain:
         """A Taxi task without the picture capability."""

@@ -10,7 +10,7 @@ a recursive call), and updates its model with the multi-time transition it obser
 from __future__ import annotations
 
 import time
-from collections.abc import Callable, Hashable, Iterable
+from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field
 from enum import Enum
 from typing import Any
@@ -25,6 +25,8 @@ from palm_framework.hierarchy.grounding import (
     ChildRef,
     GroundedSubtask,
     Grounder,
+    ModelKey,
+    model_label,
 )
 from palm_framework.hierarchy.loader import CheckedSubtask, Hierarchy
 from palm_framework.protocols import LearnerContext, ModelLearner, Planner, Task
@@ -54,7 +56,7 @@ _MAX_OFFERS = 10_000
 class SubtaskModel:
     """What one (possibly shared) lifted-subtask model owns: states, learner, planner."""
 
-    key: Hashable
+    key: ModelKey
     space: AbstractSpace
     learner: ModelLearner
     planner: Planner
@@ -109,7 +111,7 @@ class PalmAgent:
         self.registry = registry
         self.settings = settings or PalmSettings()
         self.grounder = Grounder(hierarchy, task, self.settings.observation_cache)
-        self.models: dict[Hashable, SubtaskModel] = {}
+        self.models: dict[ModelKey, SubtaskModel] = {}
         self._seeds = (
             seed if isinstance(seed, np.random.SeedSequence) else (np.random.SeedSequence(seed))
         )
@@ -144,7 +146,7 @@ class PalmAgent:
             )
         return model
 
-    def make_model(self, spec: CheckedSubtask, key: Hashable, label: str) -> SubtaskModel:
+    def make_model(self, spec: CheckedSubtask, key: ModelKey, label: str) -> SubtaskModel:
         """A fresh, empty model of lifted subtask ``spec`` (used for loading models too)."""
         rng_planner, rng_learner = (np.random.default_rng(s) for s in self._seeds.spawn(2))
         space = AbstractSpace()
@@ -263,14 +265,9 @@ class PalmAgent:
                 (s, a) for s in range(model.space.num_states) for a in model.space.applicable[s]
             ]
             known = sum(model.learner.is_known(s, a) for s, a in pairs)
-            out[_label(model.key)] = known / len(pairs) if pairs else 1.0
+            out[model_label(model.key)] = known / len(pairs) if pairs else 1.0
         return out
 
 
-def _label(key: Hashable) -> str:
-    name, args = key  # type: ignore[misc]
-    return f"{name}({', '.join(map(str, args))})" if args else str(name)
-
-
 def labels(models: Iterable[SubtaskModel]) -> list[str]:
-    return [_label(m.key) for m in models]
+    return [model_label(m.key) for m in models]

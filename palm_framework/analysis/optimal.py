@@ -39,9 +39,8 @@ from palm_framework.hierarchy.grounding import ChildRef, GroundedSubtask, Ground
 from palm_framework.hierarchy.loader import Hierarchy
 from palm_framework.protocols import Task
 from palm_framework.state import Action, State
+from palm_framework.util.ties import TIE_TOLERANCE
 
-#: Choices whose objective values differ by at most this (relative to 1 or the value) tie.
-TIE_TOLERANCE = 1e-9
 #: Value iteration stops once no value changes by more than this in a sweep.
 VI_TOLERANCE = 1e-9
 #: ... or after this many sweeps; policy iteration then makes the values exact.

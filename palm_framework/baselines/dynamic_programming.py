@@ -13,9 +13,8 @@ from collections.abc import Mapping
 import numpy as np
 
 from palm_framework.baselines.primitive_models import Row
+from palm_framework.util.ties import TIE_TOLERANCE
 
-#: Q-values within this (relative to 1 or the value) of the best are ties.
-TIE_TOLERANCE = 1e-9
 #: Option-model weights below this are dropped.
 PRUNE = 1e-12
 

@@ -177,7 +177,10 @@ class CallScope:
         for (role, attr), pname in self.value_params.items():
             if self.value_type(role[0], attr) == kind:
                 goals = [
-                    inst.segment.goal.get((inst.roles.get(role), attr)) for inst, _ in self.records
+                    None
+                    if (obj := inst.roles.get(role)) is None
+                    else inst.segment.goal.get((obj, attr))
+                    for inst, _ in self.records
                 ]
                 yield pname, None, hits(goals), False
         for role, pname in self.role_params.items():
@@ -221,7 +224,7 @@ class CallScope:
         spec = vocab.domain.classes.get(cls)
         if spec is None:
             return []
-        out = [(a,) for a, t in spec.attributes.items() if fits(t, kind)]
+        out: list[tuple[str, ...]] = [(a,) for a, t in spec.attributes.items() if fits(t, kind)]
         for attr in spec.attributes:
             target = vocab.reference_class(cls, attr)
             if target is not None:

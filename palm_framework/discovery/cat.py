@@ -59,7 +59,7 @@ def trajectory(
 
 def build_cat(traj: Trajectory, goal: Iterable[GroundVar]) -> nx.DiGraph:
     """The CAT of one trajectory whose ``end`` checks ``goal``."""
-    graph = nx.DiGraph()
+    graph: nx.DiGraph[int | str] = nx.DiGraph()
     graph.add_node(START)
     for t, action in enumerate(traj.actions):
         graph.add_node(t, action=str(action))

@@ -216,7 +216,9 @@ def _with_reads(
                 order.setdefault(a, i)
             rows.append((features, _safe_holds(template, state, obj, static, task)))
     reads, _ = minimal_parents(rows, order)
-    return Template(template.cls, "helper", "", template.other, tuple(sorted(reads, key=order.get)))
+    return Template(
+        template.cls, "helper", "", template.other, tuple(sorted(reads, key=order.__getitem__))
+    )
 
 
 def _compared_whole(candidates: Sequence[Template], kept: list[int], i: int) -> set[int]:

@@ -214,8 +214,10 @@ def _root_goal(
     labelled: Labelled,
     vocab: Vocabulary,
 ) -> Classifier | None:
-    positives = [(d.states[-1], d.static_objects, t) for d, t in zip(demos, tasks, strict=True)]
-    negatives = [
+    positives: list[tuple[State, Static, Task | None]] = [
+        (d.states[-1], d.static_objects, t) for d, t in zip(demos, tasks, strict=True)
+    ]
+    negatives: list[tuple[State, Static, Task | None]] = [
         (s, d.static_objects, t) for d, t in zip(demos, tasks, strict=True) for s in d.states[:-1]
     ]
     positives += [(s, static, t) for s, static, t, goal in labelled if goal]

@@ -183,7 +183,7 @@ class Lifter:
         import networkx as nx
 
         for _ in range(10 * len(self.groups) + 10):
-            graph = nx.DiGraph()
+            graph: nx.DiGraph[int] = nx.DiGraph()
             where: dict[tuple[int, int], list[tuple[Segment, int]]] = {}
             for group in self.groups:
                 graph.add_node(id(group))
@@ -315,7 +315,7 @@ class Lifter:
 
     def _primitive_only_root(self) -> list[Call]:
         """Every demonstration was one step: the root calls those primitives directly."""
-        out = []
+        out: list[Call] = []
         for ep in self.episodes:
             action = ep.traj.actions[0]
             if action.name not in [c.task for c in out]:

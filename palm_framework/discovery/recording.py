@@ -24,13 +24,14 @@ from typing import Any
 import numpy as np
 from pydantic import ValidationError
 
-from palm_framework.analysis.optimal import TIE_TOLERANCE, GroundModel, flat_values
+from palm_framework.analysis.optimal import GroundModel, flat_values
 from palm_framework.discovery.demos import Demonstration, write_demonstrations
 from palm_framework.errors import Problem, ProblemsError, RunError, problems_from_validation
 from palm_framework.experiments.config import Experiment, ResolvedAgent, load_experiment
 from palm_framework.experiments.runner import make_agent
 from palm_framework.protocols import Domain, Task
 from palm_framework.state import Action, State
+from palm_framework.util.ties import TIE_TOLERANCE
 
 STARTS = ("task", "reachable")
 SOURCES = ("optimal", "agent")
@@ -133,7 +134,9 @@ def _follow(
 ) -> Demonstration:
     """One episode of a policy greedy in ``values`` (optimal), from ground state ``i``."""
     state = ground.states[i]
-    states, actions, rewards = [state], [], []
+    states = [state]
+    actions: list[Action] = []
+    rewards: list[float] = []
     while not ground.terminal[i] and len(actions) < task.step_cap:
         q = []
         for action in ground.actions[i]:
@@ -332,9 +335,9 @@ def demos_command(
             Problem("command line", "--train-episodes", "must be at least 0", str(train_episodes))
         )
     if source != "agent":
-        for flag, value in (("--agent", agent), ("--train-episodes", train_episodes)):
-            if value is not None:
-                problems.append(Problem("command line", flag, "needs --source agent", str(value)))
+        for flag, given in (("--agent", agent), ("--train-episodes", train_episodes)):
+            if given is not None:
+                problems.append(Problem("command line", flag, "needs --source agent", str(given)))
     if problems:
         raise ProblemsError(problems)
     experiment = with_options(load_experiment(name, registry), options or {})

@@ -17,10 +17,11 @@ from pathlib import Path
 from typing import Any, Literal
 
 import networkx as nx
-from pydantic import BaseModel, ConfigDict, Field, ValidationError
+from pydantic import Field, ValidationError
 
 from palm_framework.errors import Problem, ProblemsError, problems_from_validation
-from palm_framework.hierarchy.expressions import suggest
+from palm_framework.util.strict import StrictModel
+from palm_framework.util.suggest import suggest
 
 FORMAT = "palm-task-graph"
 VERSION = 1
@@ -29,11 +30,7 @@ VERSION = 1
 # --------------------------------------------------------------------------- the file format
 
 
-class _Strict(BaseModel):
-    model_config = ConfigDict(extra="forbid", populate_by_name=True, allow_inf_nan=False)
-
-
-class CallSpec(_Strict):
+class CallSpec(StrictModel):
     """A node's call of a child: another node or a domain primitive."""
 
     task: str = Field(description="A node of this graph or a primitive of the domain.")
@@ -46,7 +43,7 @@ class CallSpec(_Strict):
     when: str | None = Field(None, description="When the call is applicable (an expression).")
 
 
-class NodeSpec(_Strict):
+class NodeSpec(StrictModel):
     """A subtask of the task graph."""
 
     description: str = ""
@@ -64,7 +61,7 @@ class NodeSpec(_Strict):
     children: list[CallSpec] = Field(min_length=1)
 
 
-class TaskGraphSpec(_Strict):
+class TaskGraphSpec(StrictModel):
     """A task graph file."""
 
     format: Literal["palm-task-graph"] = FORMAT
@@ -123,7 +120,7 @@ class TaskGraph:
     def to_networkx(self) -> nx.DiGraph:
         """Nodes (``primitive`` False) and primitives (``primitive`` True, ``label`` their
         name), one edge per distinct parent-child pair."""
-        graph = nx.DiGraph()
+        graph: nx.DiGraph[str] = nx.DiGraph()
         for name in self.nodes:
             graph.add_node(name, primitive=False, label="subtask")
         for name, node in self.nodes.items():

@@ -79,7 +79,7 @@ class PalmEnv(gym.Env[Any, np.int64]):
 
     def __init__(
         self,
-        domain: str | Domain | type,
+        domain: str | Domain | type | None = None,
         *,
         options: Mapping[str, Any] | None = None,
         observation: str = "multidiscrete",
@@ -88,6 +88,11 @@ class PalmEnv(gym.Env[Any, np.int64]):
         render_mode: str | None = None,
         **option_values: Any,
     ) -> None:
+        if domain is None:
+            raise TypeError(
+                "PalmEnv needs a domain: a registered name, e.g. "
+                "gymnasium.make('palm/Domain-v0', domain='taxi')"
+            )
         self.domain: Domain = resolve_domain(domain)
         self.options: BaseModel = validate_options(
             self.domain, {**(options or {}), **option_values}

@@ -16,7 +16,6 @@ from typing import Annotated, Any
 from pydantic import (
     AfterValidator,
     BaseModel,
-    ConfigDict,
     Field,
     ValidationError,
     model_validator,
@@ -35,12 +34,9 @@ from palm_framework.hierarchy.loader import (
 from palm_framework.hierarchy.schema import PluginChoice, PseudoRewardSpec
 from palm_framework.transfer.signature import differences, subtask_signature
 from palm_framework.transfer.store import ModelRecord, check_records, read_model_folder
+from palm_framework.util.strict import StrictModel
 
 PRESET_FOLDER = Path(__file__).resolve().parent / "presets"
-
-
-class _Strict(BaseModel):
-    model_config = ConfigDict(extra="forbid", populate_by_name=True)
 
 
 #: Agent labels and experiment names become folder and file names: a letter, digit or _
@@ -57,7 +53,7 @@ def _safe_name(value: str) -> str:
     return value
 
 
-class SubtaskOverride(_Strict):
+class SubtaskOverride(StrictModel):
     """Replaces a subtask's planner, learner, pseudo-rewards or discount for one agent."""
 
     planner: PluginChoice | None = None
@@ -66,14 +62,14 @@ class SubtaskOverride(_Strict):
     gamma: float | None = Field(None, gt=0.0, le=1.0)
 
 
-class Overrides(_Strict):
+class Overrides(StrictModel):
     """Changes an agent makes to its hierarchy file, without editing it."""
 
     defaults: SubtaskOverride = Field(default_factory=SubtaskOverride)
     subtasks: dict[str, SubtaskOverride] = Field(default_factory=dict)
 
 
-class LoadModels(_Strict):
+class LoadModels(StrictModel):
     """Saved models to start from (see palm_framework.transfer.store for the format)."""
 
     folder: str = Field(
@@ -84,7 +80,7 @@ class LoadModels(_Strict):
     )
 
 
-class Pretrain(_Strict):
+class Pretrain(StrictModel):
     """Learn on other tasks first, then carry some subtasks' models into each trial."""
 
     hierarchy: str | None = Field(
@@ -105,7 +101,7 @@ class Pretrain(_Strict):
     )
 
 
-class AgentSpec(_Strict):
+class AgentSpec(StrictModel):
     """One agent of an experiment: a label for the results and a hierarchy to run."""
 
     label: Annotated[str, AfterValidator(_safe_name)] = Field(
@@ -148,7 +144,7 @@ class AgentSpec(_Strict):
     )
 
 
-class ExperimentSpec(_Strict):
+class ExperimentSpec(StrictModel):
     """A set of agents run on tasks of one domain, trial after trial."""
 
     schema_: str | None = Field(None, alias="$schema")

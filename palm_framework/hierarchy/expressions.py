@@ -16,7 +16,6 @@ slot of the state tuple, so evaluating is a chain of small closures.
 from __future__ import annotations
 
 import ast
-import difflib
 import operator
 import warnings
 from collections.abc import Callable, Mapping
@@ -25,6 +24,7 @@ from typing import Any
 
 from palm_framework.errors import RunError
 from palm_framework.protocols import ClassSpec, HelperSpec, Task
+from palm_framework.util.suggest import suggest
 
 Compiled = Callable[[Any], Any]
 """A bound expression: called with a ground state, returns a value."""
@@ -1020,9 +1020,3 @@ def _kind(type_name: str) -> str:
     if type_name in ("tuple", "none", "any"):
         return type_name
     return "text"
-
-
-def suggest(name: str, known: Any) -> str:
-    """``; did you mean 'x'?`` for the known name closest to ``name``, or nothing."""
-    close = difflib.get_close_matches(name, list(known), n=1)
-    return f"; did you mean {close[0]!r}?" if close else ""

@@ -10,7 +10,7 @@ from palm_framework.hierarchy.schema import HierarchySpec
 
 def subtask_graph(spec: HierarchySpec) -> nx.DiGraph:
     """Edges parent -> child over the subtasks of ``spec`` (primitives included as leaves)."""
-    graph = nx.DiGraph()
+    graph: nx.DiGraph[str] = nx.DiGraph()
     for name in spec.subtasks:
         graph.add_node(name, primitive=False)
     for name, sub in spec.subtasks.items():
