@@ -241,19 +241,21 @@ def test_truncated_at_the_tasks_step_cap() -> None:
 # --------------------------------------------------------------------------- Gymnasium's tools
 
 
-def test_a_random_agent_with_gymnasiums_wrappers() -> None:
-    env = RecordEpisodeStatistics(TimeLimit(gym.make("palm/TaxiFickle-v0"), max_episode_steps=30))
+@pytest.mark.parametrize("env_id", IDS)
+def test_a_random_agent_with_gymnasiums_wrappers(env_id: str) -> None:
+    env = RecordEpisodeStatistics(TimeLimit(gym.make(env_id), max_episode_steps=30))
     env.action_space.seed(0)
-    for episode in range(3):
+    for episode in range(2):
         _, _ = env.reset(seed=episode)
         total, done = 0.0, False
         while not done:
-            _, reward, terminated, truncated, info = env.step(env.action_space.sample())
+            obs, reward, terminated, truncated, info = env.step(env.action_space.sample())
+            assert obs in env.observation_space
             total += reward
             done = terminated or truncated
         assert info["episode"]["l"] <= 30
         assert info["episode"]["r"] == pytest.approx(total)
-    assert len(env.length_queue) == 3
+    assert len(env.length_queue) == 2
 
 
 def test_make_vec_runs_the_envs() -> None:
@@ -265,14 +267,14 @@ def test_make_vec_runs_the_envs() -> None:
     envs.close()
 
 
-@pytest.mark.parametrize("env_id", ["palm/Taxi-v0", "palm/Cleanup-v0"])
+@pytest.mark.parametrize("env_id", IDS)
 def test_rgb_frames_keep_their_shape(env_id: str) -> None:
     env = gym.make(env_id, render_mode="rgb_array")
     env.action_space.seed(0)
     shapes = set()
-    for seed in range(3):  # Cleanup draws a new task every reset
+    for seed in range(2):  # Cleanup draws a new task every reset
         env.reset(seed=seed)
-        for _ in range(4):
+        for _ in range(3):
             frame = env.render()
             assert frame.dtype == np.uint8 and frame.ndim == 3 and frame.shape[2] == 3
             shapes.add(frame.shape)
