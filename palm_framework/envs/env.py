@@ -97,32 +97,12 @@ class PalmEnv(gym.Env[Any, np.int64]):
         self.options: BaseModel = validate_options(
             self.domain, {**(options or {}), **option_values}
         )
-        if render_mode is not None and render_mode not in RENDER_MODES:
-            raise ValueError(
-                f"render_mode must be one of {', '.join(RENDER_MODES)} or None, got {render_mode!r}"
-            )
-        if starts not in STARTS:
-            raise ValueError(f"starts must be one of {', '.join(STARTS)}, got {starts!r}")
         probe = self.domain.sample_task(self.options, np.random.default_rng(_PROBE_SEED))
-        if starts == "sample" and not (
-            callable(getattr(probe, "sample_start", None))
-            or callable(getattr(probe, "transitions", None))
-        ):
-            raise ValueError(
-                f"starts='sample' needs tasks that sample their starts or have exact "
-                f"transitions; domain {self.domain.name!r}'s have neither"
-            )
-        self.starts = starts
-        self._reachable: dict[tuple[State, str], list[State]] = {}
-        if render_mode == "rgb_array" and not isinstance(probe, RendersRGB):
-            raise ValueError(
-                f"domain {self.domain.name!r} cannot draw pictures (its tasks have no "
-                "render_rgb: palm_framework.protocols.RendersRGB); use render_mode='ansi'"
-            )
         self.render_mode = render_mode
+        self.starts = starts
         # What this domain can draw (checkers make the env once per mode listed here).
-        modes = [m for m in RENDER_MODES if m != "rgb_array" or isinstance(probe, RendersRGB)]
-        self.metadata = {**self.metadata, "render_modes": modes}
+        self.metadata = {**self.metadata, "render_modes": self._check_modes(probe)}
+        self._reachable: dict[tuple[State, str], list[State]] = {}
         self.codec = ObservationCodec(
             self.domain, self.options, probe, kind=observation, include_static=include_static
         )
@@ -184,6 +164,32 @@ class PalmEnv(gym.Env[Any, np.int64]):
         return None
 
     # ------------------------------------------------------------------ helpers
+
+    def _check_modes(self, probe: Task) -> list[str]:
+        """Refuse a render mode or start rule the domain's tasks cannot serve; return the
+        render modes they can."""
+        pictures = isinstance(probe, RendersRGB)
+        if self.render_mode is not None and self.render_mode not in RENDER_MODES:
+            raise ValueError(
+                f"render_mode must be one of {', '.join(RENDER_MODES)} or None, got "
+                f"{self.render_mode!r}"
+            )
+        if self.render_mode == "rgb_array" and not pictures:
+            raise ValueError(
+                f"domain {self.domain.name!r} cannot draw pictures (its tasks have no "
+                "render_rgb: palm_framework.protocols.RendersRGB); use render_mode='ansi'"
+            )
+        if self.starts not in STARTS:
+            raise ValueError(f"starts must be one of {', '.join(STARTS)}, got {self.starts!r}")
+        if self.starts == "sample" and not (
+            callable(getattr(probe, "sample_start", None))
+            or callable(getattr(probe, "transitions", None))
+        ):
+            raise ValueError(
+                "starts='sample' needs tasks that sample their starts or have exact "
+                f"transitions; domain {self.domain.name!r}'s have neither"
+            )
+        return [m for m in RENDER_MODES if m != "rgb_array" or pictures]
 
     def _draw_start(self, task: Task) -> State:
         if self.starts == "task":
