@@ -17,8 +17,11 @@ import subprocess
 import sys
 from pathlib import Path
 
+from palm_framework.testing import built_in_plugins
+
 ROOT = Path(__file__).resolve().parent.parent
-BUILT_INS = "brtdp,e3,hierarchies,rmax,taxi,uct,value_iteration"
+#: palm-framework's own plugins, and no other installed one, as tests/test_docs.py loads.
+BUILT_INS = ",".join(built_in_plugins())
 #: How the quoted outputs show the repository's path.
 SHOWN_ROOT = "."
 BLOCK = re.compile(r"(<!-- checked-output -->\s*\n```[^\n]*\n)(\$ palm [^\n]*)\n(.*?)(\n```)", re.S)
@@ -50,7 +53,7 @@ def run_python(code: str) -> str:
         capture_output=True,
         text=True,
         cwd=ROOT,
-        env={**os.environ, "PALM_PLUGINS": f"{BUILT_INS},cleanup"},
+        env={**os.environ, "PALM_PLUGINS": BUILT_INS},
         timeout=300,
     )
     return (done.stdout + done.stderr).replace(str(ROOT), SHOWN_ROOT).rstrip("\n")

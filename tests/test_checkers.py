@@ -504,3 +504,22 @@ def test_check_plugin_takes_options_per_name(registry) -> None:
         "four_rooms", registry, {"four_rooms": {"options": {"layout": "nope"}}}
     )
     assert not report.ok and "do not validate against FourRoomsOptions" in report.problems[0]
+
+
+def test_the_plugin_guide_lists_the_built_in_entry_points() -> None:
+    import re
+    import tomllib
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parent.parent
+    guide = (root / "docs" / "plugins.md").read_text(encoding="utf-8")
+    block = re.search(r"```toml\n(\[project\.entry-points\.palm_framework\]\n.*?)```", guide, re.S)
+    assert block is not None, "docs/plugins.md section 1 lost its entry-point block"
+    listed = tomllib.loads(block[1])["project"]["entry-points"]["palm_framework"]
+    pyproject = tomllib.loads((root / "pyproject.toml").read_text(encoding="utf-8"))
+    declared = pyproject["project"]["entry-points"]["palm_framework"]
+    assert listed == declared, (
+        "docs/plugins.md section 1 must list pyproject.toml's [project.entry-points."
+        f"palm_framework] table as it is; missing {sorted(declared.keys() - listed.keys())}, "
+        f"extra {sorted(listed.keys() - declared.keys())}"
+    )

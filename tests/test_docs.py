@@ -31,12 +31,14 @@ from palm_framework.experiments.config import ExperimentSpec, check_experiment
 from palm_framework.hierarchy.loader import check_hierarchy, read_json
 from palm_framework.hierarchy.schema import HierarchySpec
 from palm_framework.plugins import load_plugins
+from palm_framework.testing import built_in_plugins
 
 ROOT = Path(__file__).resolve().parent.parent
 DOCS = ROOT / "docs"
 EXAMPLES = sorted((DOCS / "examples").glob("*.json"))
 PAGES = sorted(DOCS.glob("*.md"))
-BUILT_INS = "brtdp,e3,hierarchies,rmax,taxi,uct,value_iteration"
+#: palm-framework's own plugins, and no other installed one (docs/refresh_outputs.py too).
+BUILT_INS = ",".join(built_in_plugins())
 #: The repository's path as the quoted outputs show it.
 DOCS_ROOT = "."
 

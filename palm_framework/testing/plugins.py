@@ -25,6 +25,7 @@ from typing import Any
 
 from palm_framework.plugins import (
     ENTRY_POINT_GROUP,
+    KINDS,
     OWN_DISTRIBUTION,
     PluginRegistry,
     Registered,
@@ -36,7 +37,7 @@ from palm_framework.testing.learners import check_learner
 from palm_framework.testing.planners import check_planner
 from palm_framework.testing.report import CheckReport, CheckResult, assert_checks_pass
 
-#: The kinds the checkers know, in the order they run.
+#: The kinds the checkers know, in the order they run (other kinds are listed, skipped).
 CHECKED_KINDS = ("domain", "planner", "learner", "hierarchy")
 
 
@@ -64,7 +65,7 @@ def check_registered(
     if record.kind == "hierarchy":
         return check_hierarchy_file(record, registry or default_registry())
     report = CheckReport(record.kind, record.name)
-    report.results.append(CheckResult("checks", skipped=f"no checker for a {record.kind}"))
+    report.results.append(CheckResult("checks", skipped=f"no checker for {record.kind}s yet"))
     return report
 
 
@@ -90,7 +91,8 @@ def check_hierarchy_file(record: Registered, registry: PluginRegistry) -> CheckR
 def records_of(target: str, registry: PluginRegistry) -> list[Registered]:
     """What ``target`` names: ``all``; a plugin (entry point) or its distribution; or a
     registered domain, planner, learner or hierarchy.  :class:`UnknownPluginError` if none."""
-    every = [r for kind in CHECKED_KINDS for _, r in sorted(registry.table(kind).items())]
+    kinds = [*CHECKED_KINDS, *(k for k in KINDS if k not in CHECKED_KINDS)]
+    every = [r for kind in kinds for _, r in sorted(registry.table(kind).items())]
     if target == "all":
         return every
     if target in registry.plugins:

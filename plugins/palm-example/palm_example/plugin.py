@@ -16,6 +16,10 @@ from palm_example.policy_iteration import register_planners
 
 __all__ = ["hierarchy_files", "register_domains", "register_hierarchies", "register_planners"]
 
+#: The plugin API this plugin is written against: palm-framework refuses to load it, with a
+#: message saying so, if its own API is older (or of another major version).
+PALM_PLUGIN_API = (1, 0)
+
 
 def hierarchy_files() -> list[Traversable]:
     """The hierarchy files shipped in the package's ``hierarchies/`` folder."""
