@@ -18,7 +18,6 @@ entry points load, e.g. to isolate a misbehaving third-party plugin.
 from __future__ import annotations
 
 import contextlib
-import difflib
 import functools
 import inspect
 import os
@@ -35,6 +34,7 @@ from pydantic import BaseModel, ValidationError
 
 from palm_framework import hookspecs
 from palm_framework.plugin_api import api_problem
+from palm_framework.util.suggest import likeliest
 
 __all__ = [
     "ENTRY_POINT_GROUP",
@@ -149,32 +149,10 @@ class UnknownPluginError(LookupError):
         self.name = name
         self.known = sorted(known)
         message = f"unknown {kind} {name!r}; known: {', '.join(self.known) or '(none)'}"
-        guess = _suggest(name, self.known)
+        guess = likeliest(name, self.known)
         if guess is not None:
             message += f"; did you mean {guess!r}?"
         super().__init__(message)
-
-
-def _suggest(name: str, known: Sequence[str]) -> str | None:
-    """The likeliest intended name: difflib first, then prefixes and initials ('vi')."""
-    if not known:
-        return None
-    lowered = {k.lower(): k for k in known}
-    close = difflib.get_close_matches(name.lower(), list(lowered), n=1, cutoff=0.6)
-    if close:
-        return lowered[close[0]]
-    low = name.lower()
-    if not low:
-        return None
-    for candidate in sorted(known):
-        words = [w for w in candidate.lower().replace("-", "_").split("_") if w]
-        initials = "".join(w[0] for w in words)
-        if low == initials or candidate.lower().startswith(low):
-            return candidate
-    for candidate in sorted(known):
-        if low in candidate.lower():
-            return candidate
-    return None
 
 
 # --------------------------------------------------------------------------- registry
@@ -600,7 +578,7 @@ def load_plugins(
         available = {c.name for c in candidates} | {ep.name for ep in entry_points}
         for missing in sorted(requested - available):
             message = f"named in {origin} but no installed plugin has that name"
-            guess = _suggest(missing, sorted(available))
+            guess = likeliest(missing, sorted(available))
             if guess is not None:
                 message += f"; did you mean {guess!r}?"
             loader.problem(missing, NOT_INSTALLED, message)

@@ -37,7 +37,6 @@ from palm_framework.hierarchy.expressions import (
     Variable,
     mismatch,
     parse,
-    suggest,
     with_article,
 )
 from palm_framework.hierarchy.graph import check_graph
@@ -51,6 +50,7 @@ from palm_framework.hierarchy.schema import (
 from palm_framework.hierarchy.static_checks import check_subtasks
 from palm_framework.plugins import validate_settings
 from palm_framework.protocols import Domain, PseudoRewards
+from palm_framework.util.suggest import suggest
 
 
 class Loop(NamedTuple):

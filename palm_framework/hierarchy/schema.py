@@ -9,17 +9,15 @@ from __future__ import annotations
 
 from typing import Any, Literal
 
-from pydantic import BaseModel, ConfigDict, Field, StrictBool, StrictInt, StrictStr
+from pydantic import Field, StrictBool, StrictInt, StrictStr
+
+from palm_framework.util.strict import StrictModel
 
 Expression = str
 """Text in the hierarchy expression language (see docs/hierarchy-language.md)."""
 
 
-class _Strict(BaseModel):
-    model_config = ConfigDict(extra="forbid", populate_by_name=True, allow_inf_nan=False)
-
-
-class PluginChoice(_Strict):
+class PluginChoice(StrictModel):
     """A planner or learner by its registered name, with settings for its own model."""
 
     name: str = Field(description="Registered plugin name, as listed by `palm plugins`.")
@@ -28,7 +26,7 @@ class PluginChoice(_Strict):
     )
 
 
-class PseudoRewardSpec(_Strict):
+class PseudoRewardSpec(StrictModel):
     """A subtask's pseudo-reward: its model is learned from this alone."""
 
     goal: float = Field(10.0, description="Reward on the transition that reaches the goal.")
@@ -36,7 +34,7 @@ class PseudoRewardSpec(_Strict):
     step: float = Field(0.0, description="Reward on any other transition.")
 
 
-class Defaults(_Strict):
+class Defaults(StrictModel):
     """What every subtask uses unless it says otherwise."""
 
     planner: PluginChoice = Field(default_factory=lambda: PluginChoice(name="value_iteration"))
@@ -45,7 +43,7 @@ class Defaults(_Strict):
     gamma: float = Field(0.99, gt=0.0, le=1.0, description="Discount per primitive step.")
 
 
-class ChildSpec(_Strict):
+class ChildSpec(StrictModel):
     """One child of a subtask: another subtask of this file or a primitive of the domain."""
 
     task: str = Field(description="Name of a subtask in this file or of a domain primitive.")
@@ -63,7 +61,7 @@ class ChildSpec(_Strict):
     )
 
 
-class SubtaskSpec(_Strict):
+class SubtaskSpec(StrictModel):
     """A lifted subtask (an L-AMDP): parameters, predicates, abstraction and children."""
 
     description: str = ""
@@ -89,7 +87,7 @@ class SubtaskSpec(_Strict):
     gamma: float | None = Field(None, gt=0.0, le=1.0)
 
 
-class HierarchySpec(_Strict):
+class HierarchySpec(StrictModel):
     """A hierarchy of L-AMDPs for one domain."""
 
     schema_: str | None = Field(None, alias="$schema")

@@ -31,7 +31,7 @@ or the space changes, and read by :meth:`E3.values`.
 from __future__ import annotations
 
 import math
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from enum import Enum
 from typing import Any, Literal, NamedTuple
 
@@ -40,11 +40,11 @@ from pydantic import BaseModel, Field
 
 from palm_framework.abstract_space import AbstractSpace, Ending
 from palm_framework.hookspecs import hookimpl
+from palm_framework.learners.counts import CountsData, Pair, Tally, counts_data, read_counts
 from palm_framework.protocols import IMAGINED, LearnerContext, Outcome, PseudoRewards
 
-Pair = tuple[int, int]
-#: per (s', k): [count, summed reward]
-Tally = dict[tuple[int, int], list[float]]
+#: The counts format this learner exports and loads (see palm_framework.learners.counts).
+COUNTS_FORMAT = "e3-counts/1"
 
 #: The error in the values of this module's value iteration over the known states.
 SOLVE_TOLERANCE = 1e-10
@@ -248,38 +248,14 @@ class E3:
 
     # ------------------------------------------------------------------ saving
 
-    def export_counts(self) -> dict[str, Any]:
+    def export_counts(self) -> CountsData:
         """Every pair's counts in JSON-able form (state and action ids of this space)."""
-        pairs = [
-            {
-                "state": s,
-                "action": a,
-                "n": self._tries[(s, a)],
-                "outcomes": [
-                    {"next": s2, "k": k, "count": int(c), "reward_sum": rsum}
-                    for (s2, k), (c, rsum) in sorted(tally.items())
-                ],
-            }
-            for (s, a), tally in sorted(self._tally.items())
-        ]
-        return {"format": "e3-counts/1", "m": self.m, "vmax": self.vmax, "pairs": pairs}
+        return counts_data(COUNTS_FORMAT, self.m, self.vmax, self._tries, self._tally)
 
-    def load_counts(self, data: dict[str, Any]) -> None:
+    def load_counts(self, data: Mapping[str, Any]) -> None:
         """Replace all counts by exported ones; pairs with ``n >= m`` (this learner's m) are
         known.  ``m`` and ``vmax`` stored in ``data`` are informational."""
-        if data.get("format") != "e3-counts/1":
-            raise ValueError(f"not E3 counts: format {data.get('format')!r}")
-        tries: dict[Pair, int] = {}
-        tallies: dict[Pair, Tally] = {}
-        for entry in data["pairs"]:
-            pair = (int(entry["state"]), int(entry["action"]))
-            tally: Tally = {}
-            for o in entry["outcomes"]:
-                tally[(int(o["next"]), int(o["k"]))] = [int(o["count"]), float(o["reward_sum"])]
-            n = int(entry["n"])
-            if n != sum(c for c, _ in tally.values()) or n < 1:
-                raise ValueError(f"pair {pair}: n={n} disagrees with its outcome counts")
-            tries[pair], tallies[pair] = n, tally
+        tries, tallies = read_counts(data, COUNTS_FORMAT, "E3 counts")
         self._tries, self._tally = tries, tallies
         self._known = {p: _estimate(t) for p, t in sorted(tallies.items()) if tries[p] >= self.m}
         self._changes += 1

@@ -19,18 +19,18 @@ model's version.
 from __future__ import annotations
 
 import math
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from typing import Any, Literal
 
 from pydantic import BaseModel, Field
 
 from palm_framework.abstract_space import AbstractSpace
 from palm_framework.hookspecs import hookimpl
+from palm_framework.learners.counts import CountsData, Pair, Tally, counts_data, read_counts
 from palm_framework.protocols import IMAGINED, LearnerContext, Outcome, PseudoRewards
 
-Pair = tuple[int, int]
-#: per (s', k): [count, summed reward]
-Tally = dict[tuple[int, int], list[float]]
+#: The counts format this learner exports and loads (see palm_framework.learners.counts).
+COUNTS_FORMAT = "rmax-counts/1"
 
 
 class RMaxSettings(BaseModel, extra="forbid"):
@@ -238,43 +238,17 @@ class RMax:
         """How many transitions of ``(state, action)`` were counted (at most ``m`` if frozen)."""
         return self._tries.get((state, action), 0)
 
-    def export_counts(self) -> dict[str, Any]:
+    def export_counts(self) -> CountsData:
         """Every pair's counts in JSON-able form (state and action ids of this space)."""
-        pairs = []
-        for (s, a), tally in sorted(self._tally.items()):
-            pairs.append(
-                {
-                    "state": s,
-                    "action": a,
-                    "n": self._tries[(s, a)],
-                    "outcomes": [
-                        {"next": s2, "k": k, "count": int(c), "reward_sum": rsum}
-                        for (s2, k), (c, rsum) in sorted(tally.items())
-                    ],
-                }
-            )
-        return {"format": "rmax-counts/1", "m": self.m, "vmax": self._model.vmax, "pairs": pairs}
+        return counts_data(COUNTS_FORMAT, self.m, self._model.vmax, self._tries, self._tally)
 
-    def load_counts(self, data: dict[str, Any]) -> None:
+    def load_counts(self, data: Mapping[str, Any]) -> None:
         """Replace all counts by exported ones; pairs with ``n >= m`` (this learner's) are known,
         estimated from all their counts.
 
         ``m`` and ``vmax`` stored in ``data`` are informational: this learner's settings rule.
         """
-        if data.get("format") != "rmax-counts/1":
-            raise ValueError(f"not R-MAX counts: format {data.get('format')!r}")
-        tries: dict[Pair, int] = {}
-        tallies: dict[Pair, Tally] = {}
-        for entry in data["pairs"]:
-            pair = (int(entry["state"]), int(entry["action"]))
-            tally: Tally = {}
-            for o in entry["outcomes"]:
-                tally[(int(o["next"]), int(o["k"]))] = [int(o["count"]), float(o["reward_sum"])]
-            n = int(entry["n"])
-            if n != sum(c for c, _ in tally.values()) or n < 1:
-                raise ValueError(f"pair {pair}: n={n} disagrees with its outcome counts")
-            tries[pair] = n
-            tallies[pair] = tally
+        tries, tallies = read_counts(data, COUNTS_FORMAT, "R-MAX counts")
         model = self._model
         self._tries, self._tally = tries, tallies
         model._known.clear()

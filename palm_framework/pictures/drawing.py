@@ -241,7 +241,7 @@ VIRTUAL_WIDTH = 0.12  # inches a long arrow takes in a layer it passes through
 
 def _layers(picture: Picture) -> dict[str, int]:
     """Subtasks one layer below their deepest parent; primitives on the bottom layer."""
-    graph = nx.DiGraph()
+    graph: nx.DiGraph[str] = nx.DiGraph()
     graph.add_nodes_from(picture.nodes)
     graph.add_edges_from((e.parent, e.child) for e in picture.edges)
     layer: dict[str, int] = {}

@@ -19,6 +19,7 @@ from typing import Any
 import numpy as np
 
 from palm_framework.errors import Problem, ProblemsError
+from palm_framework.hierarchy.grounding import model_label
 
 _ARROWS = {"north": (0, 1), "south": (0, -1), "east": (1, 0), "west": (-1, 0)}
 
@@ -32,11 +33,6 @@ class ModelView:
     known: int
     unknown: int
     grid: bool  # its abstract states are (x, y) cells
-
-
-def _label(key: Any) -> str:
-    name, args = key
-    return f"{name}({', '.join(map(str, args))})" if args else str(name)
 
 
 def _is_cell(key: Any) -> bool:
@@ -53,7 +49,7 @@ def view_of(model: Any) -> ModelView:
     pairs = [(s, a) for s in range(space.num_states) for a in space.applicable[s]]
     known = sum(bool(learner.is_known(s, a)) for s, a in pairs)
     grid = space.num_states > 0 and all(_is_cell(k) for k in space.state_keys)
-    return ModelView(_label(model.key), space.num_states, known, len(pairs) - known, grid)
+    return ModelView(model_label(model.key), space.num_states, known, len(pairs) - known, grid)
 
 
 def grid_values(model: Any) -> tuple[dict[tuple[int, int], float], dict[tuple[int, int], str]]:
@@ -123,7 +119,7 @@ def draw_grids(models: list[Any], title: str, path: Path) -> Path:
                 axes.text(
                     x, y, mark, ha="center", va="center", fontsize=7, color=ink, weight="bold"
                 )
-        axes.set_title(_label(model.key), fontsize=7)
+        axes.set_title(model_label(model.key), fontsize=7)
         axes.set_xticks(range(width))
         axes.set_yticks(range(height))
         axes.tick_params(labelsize=6, length=0)
@@ -176,7 +172,7 @@ def _run_models(
             ]
         )
     task = trial_task(experiment, trial)
-    out = []
+    out: list[tuple[str, list[Any]]] = []
     for resolved in experiment.agents:
         if agent is not None and resolved.spec.label != agent:
             continue

@@ -52,14 +52,12 @@ from pydantic import BaseModel, ConfigDict, Field
 from palm_framework.hookspecs import hookimpl
 from palm_framework.planners.model_cache import ModelCache
 from palm_framework.protocols import IMAGINED, LearnedModel, Outcome
+from palm_framework.util.draws import BufferedDraws
+from palm_framework.util.ties import TIE_TOLERANCE
 
-#: Actions whose value by the acting bound is within this of the best count as tied.
-TIE_TOLERANCE = 1e-9
 #: A bound violating ``U >= T U`` by less than this (relative to the bounds' scale) is kept;
 #: the error this allows is at most that over ``1 - gamma``.
 REPAIR_TOLERANCE = 1e-10
-#: Uniform draws fetched from the generator at a time.
-_DRAWS = 4096
 
 
 class BRTDPSettings(BaseModel):
@@ -217,8 +215,7 @@ class BRTDP:
         self.last_report: BoundsReport | None = None
         self.trials = 0
         self._models: ModelCache[_Entry] = ModelCache(_Entry)
-        self._draws: list[float] = []
-        self._next_draw = 0
+        self._draws = BufferedDraws(rng)
 
     # ------------------------------------------------------------------ public
 
@@ -250,7 +247,7 @@ class BRTDP:
             ]
             best = max(qs)
             tied = [i for i, q in enumerate(qs) if q >= best - TIE_TOLERANCE]
-            pick = tied[0] if len(tied) == 1 else tied[int(self._draw() * len(tied))]
+            pick = tied[0] if len(tied) == 1 else tied[int(self._draws.draw() * len(tied))]
             action = row.actions[pick]
         if self.last_report is not None and self.last_report.converged:
             entry.decisions[state] = action
@@ -366,7 +363,7 @@ class BRTDP:
                 gaps.append(g)
             if total <= stop or total <= 0.0:
                 break
-            u = self._draw() * total
+            u = self._draws.draw() * total
             nxt = succ[-1][1]
             for g, (_, y) in zip(gaps, succ, strict=True):
                 u -= g
@@ -376,21 +373,6 @@ class BRTDP:
             s = nxt
         for s, row in reversed(path):
             self._backup(entry, s, row)
-
-    def _draw(self) -> float:
-        if self._next_draw >= len(self._draws):
-            self._draws = self.rng.random(_DRAWS).tolist()
-            self._next_draw = 0
-        u = self._draws[self._next_draw]
-        self._next_draw += 1
-        return u
-
-    def _shuffled(self, n: int) -> list[int]:
-        order = list(range(n))
-        for i in range(n - 1, 0, -1):
-            j = int(self._draw() * (i + 1))
-            order[i], order[j] = order[j], order[i]
-        return order
 
     # ------------------------------------------------------------------ rows and versions
 
@@ -416,7 +398,7 @@ class BRTDP:
             entry.rows[state] = False
             entry.up[state] = entry.lo[state] = 0.0
             return False
-        row = _Row(acts, outs, entry.gamma, self._shuffled(len(acts)))
+        row = _Row(acts, outs, entry.gamma, self._draws.shuffled(len(acts)))
         entry.rows[state] = row
         rows, up, lo, preds = entry.rows, entry.up, entry.lo, entry.preds
         for y in row.successors():

@@ -51,9 +51,7 @@ from pydantic import BaseModel, ConfigDict, Field
 from palm_framework.hookspecs import hookimpl
 from palm_framework.planners.model_cache import ModelCache
 from palm_framework.protocols import IMAGINED, LearnedModel, Outcome
-
-#: Uniform draws fetched from the generator at a time (one draw per stochastic step).
-_DRAWS = 4096
+from palm_framework.util.draws import BufferedDraws
 
 
 class UCTSettings(BaseModel):
@@ -212,8 +210,8 @@ class UCT:
         self.last_report: SearchReport | None = None
         self.simulations = 0
         self._models: ModelCache[_Entry] = ModelCache(_Entry)
-        self._draws: list[float] = []
-        self._next_draw = 0
+        #: one uniform draw per stochastic step and per shuffle swap
+        self._draws = BufferedDraws(rng)
 
     # ------------------------------------------------------------------ public
 
@@ -273,22 +271,6 @@ class UCT:
         entry.rows[state] = row
         return row
 
-    def _shuffled(self, n: int) -> list[int]:
-        """A uniformly random permutation of ``range(n)`` (Fisher-Yates on buffered draws)."""
-        order = list(range(n))
-        for i in range(n - 1, 0, -1):
-            j = int(self._draw() * (i + 1))
-            order[i], order[j] = order[j], order[i]
-        return order
-
-    def _draw(self) -> float:
-        if self._next_draw >= len(self._draws):
-            self._draws = self.rng.random(_DRAWS).tolist()
-            self._next_draw = 0
-        u = self._draws[self._next_draw]
-        self._next_draw += 1
-        return u
-
     def _key(self, state: int, depth: int) -> int:
         """The node key of ``state`` with ``depth`` decisions left (ids are >= 0)."""
         if self.settings.transpositions == "state":
@@ -311,7 +293,7 @@ class UCT:
         entry.node_base.append(len(entry.pair_n))
         samplers = row.samplers  # type: ignore[union-attr]
         entry.node_size.append(len(samplers))
-        for i in self._shuffled(len(samplers)):
+        for i in self._draws.shuffled(len(samplers)):
             entry.pair_sampler.append(samplers[i])
             entry.pair_n.append(0)
             entry.pair_w.append(0.0)
@@ -346,16 +328,17 @@ class UCT:
         path: list[int] = []  # pairs taken
         nodes: list[int] = []  # their nodes (bellman backups)
         steps: list[tuple[float, float]] = []  # their (reward, discount)
-        draws, at = self._draws, self._next_draw
+        buffer = self._draws
+        draws, at = buffer.values, buffer.at
         for _ in range(count):
             s, d = root, depth
             while d > 0 and s >= 0:  # IMAGINED is the only negative id
                 key = s if by_state else s * stride + d
                 node = node_of.get(key)
                 if node is None:
-                    self._next_draw = at  # expanding shuffles with the same stream
+                    buffer.at = at  # expanding shuffles with the same stream
                     node = self._expand(entry, model, s, key)
-                    draws, at = self._draws, self._next_draw
+                    draws, at = buffer.values, buffer.at
                 if node < 0:
                     break
                 base, tried = node_base[node], node_tried[node]
@@ -381,8 +364,7 @@ class UCT:
                     o = 0
                 else:
                     if at >= len(draws):
-                        draws, at = self.rng.random(_DRAWS).tolist(), 0
-                        self._draws = draws
+                        draws, at = buffer.refill(), 0
                     o = bisect_right(cum, draws[at])
                     at += 1
                     if o >= len(cum):
@@ -409,7 +391,7 @@ class UCT:
                 pair_mean[j] = w / pair_n[j]
             path.clear()
             steps.clear()
-        self._next_draw = at
+        buffer.at = at
 
     def _bellman_backup(
         self, entry: _Entry, path: list[int], nodes: list[int], last_depth: int

@@ -20,9 +20,7 @@ from pydantic import BaseModel, Field
 from palm_framework.hookspecs import hookimpl
 from palm_framework.planners.model_cache import ModelCache
 from palm_framework.protocols import IMAGINED, LearnedModel, Outcome
-
-#: Actions whose Q-value is within this of the best count as tied.
-TIE_TOLERANCE = 1e-9
+from palm_framework.util.ties import TIE_TOLERANCE
 
 
 class ValueIterationSettings(BaseModel, extra="forbid"):

@@ -26,61 +26,65 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, Literal
 
-from pydantic import BaseModel, ConfigDict, Field, ValidationError
+from pydantic import BaseModel, Field, ValidationError
 
 from palm_framework.abstract_space import Ending
 from palm_framework.errors import Problem, ProblemsError, problems_from_validation, shown_text
+from palm_framework.hierarchy.grounding import model_label
 from palm_framework.hierarchy.loader import MAX_MAGNITUDE, Hierarchy, number_problems, read_json
 from palm_framework.transfer.keys import key_from_json, key_to_json
 from palm_framework.transfer.signature import differences, subtask_signature
+from palm_framework.util.strict import StrictModel
 
 if TYPE_CHECKING:
     from palm_framework.agent.palm import PalmAgent, SubtaskModel
 
 FORMAT = "palm-model/1"
 SUFFIX = ".model.json"
-_ENDINGS = {"running": Ending.RUNNING, "goal": Ending.GOAL, "failure": Ending.FAILURE}
+EndingName = Literal["running", "goal", "failure"]
+_ENDINGS: dict[EndingName, Ending] = {
+    "running": Ending.RUNNING,
+    "goal": Ending.GOAL,
+    "failure": Ending.FAILURE,
+}
+_ENDING_NAMES: dict[Ending, EndingName] = {e: name for name, e in _ENDINGS.items()}
 
 
-class _Strict(BaseModel):
-    model_config = ConfigDict(extra="forbid")
-
-
-class OutcomeEntry(_Strict):
+class OutcomeEntry(StrictModel):
     next: Any
     k: int = Field(ge=1)
     count: int = Field(ge=1)
     reward_sum: float
 
 
-class PairEntry(_Strict):
+class PairEntry(StrictModel):
     state: Any
     action: Any
     n: int = Field(ge=1)
     outcomes: list[OutcomeEntry] = Field(min_length=1)
 
 
-class Counts(_Strict):
+class Counts(StrictModel):
     format: str
     m: int = Field(ge=1)
     vmax: float
     pairs: list[PairEntry]
 
 
-class StateEntry(_Strict):
+class StateEntry(StrictModel):
     key: Any
-    ending: Literal["running", "goal", "failure"]
+    ending: EndingName
     children: list[Any] = Field(default_factory=list)
     #: the child the saving agent's planner last chose here (absent if none or unknown)
     choice: Any = None
 
 
-class LearnerEntry(_Strict):
+class LearnerEntry(StrictModel):
     name: str
     settings: dict[str, Any] = Field(default_factory=dict)
 
 
-class ModelFile(_Strict):
+class ModelFile(StrictModel):
     """The shape of a ``palm-model/1`` file."""
 
     format: Literal["palm-model/1"]
@@ -124,7 +128,7 @@ def export_model(agent: PalmAgent, model: SubtaskModel, choices: bool = True) ->
     export = getattr(model.learner, "export_counts", None)
     if export is None:
         return None
-    name, args = model.key  # type: ignore[misc]
+    name, args = model.key
     space = model.space
     counts = export()
     chosen_by = getattr(model.planner, "choices", None)
@@ -135,7 +139,7 @@ def export_model(agent: PalmAgent, model: SubtaskModel, choices: bool = True) ->
         states.append(
             StateEntry(
                 key=key_to_json(key),
-                ending=space.endings[sid].name.lower(),  # type: ignore[arg-type]
+                ending=_ENDING_NAMES[space.endings[sid]],
                 children=[key_to_json(space.action_keys[a]) for a in space.applicable[sid]],
                 choice=None if choice is None else key_to_json(space.action_keys[choice]),
             )
@@ -215,11 +219,6 @@ def dump_model(content: ModelFile) -> str:
 def _without_empty_choice(state: dict[str, Any]) -> dict[str, Any]:
     """A state's line: ``choice`` only where there is one (so such lines read as before)."""
     return {k: v for k, v in state.items() if k != "choice" or v is not None}
-
-
-def model_label(key: Any) -> str:
-    name, args = key
-    return f"{name}({', '.join(map(str, args))})" if args else str(name)
 
 
 # --------------------------------------------------------------------------- reading

@@ -1,0 +1,1 @@
+"""Small helpers shared across the package, each kept in one copy (one module, one job)."""
