@@ -23,7 +23,6 @@ for ``palm optimum`` and exact yardsticks; PALM itself only ever samples.
 
 from __future__ import annotations
 
-import difflib
 import functools
 import inspect
 from collections.abc import Callable, Sequence
@@ -35,6 +34,7 @@ from pydantic import BaseModel, ConfigDict, model_validator
 from palm_framework.errors import RunError
 from palm_framework.gym.adapters import Adapter, GenericAdapter, transition_table
 from palm_framework.state import Action, State
+from palm_framework.util.suggest import closest
 
 PREFIX = "gym:"
 #: When the env has no TimeLimit, the per-episode cap on primitive steps.
@@ -227,8 +227,8 @@ def make_domain(
         gymnasium.spec(env_id)
     except Exception:
         known = sorted(gymnasium.registry)
-        close = difflib.get_close_matches(env_id, known, n=1, cutoff=0.6)
-        hint = f"; did you mean 'gym:{close[0]}'?" if close else ""
+        guess = closest(env_id, known)
+        hint = f"; did you mean 'gym:{guess}'?" if guess is not None else ""
         raise GymUnavailable(f"Gymnasium has no environment {env_id!r}{hint}") from None
     probe = gymnasium.make(env_id)
     chosen = adapter or adapter_for(probe)
