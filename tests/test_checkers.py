@@ -255,6 +255,18 @@ def test_bad_declarations_are_all_named_at_once() -> None:
     assert len(report.results) == 2  # nothing past the options can be checked
 
 
+def test_attribute_values_must_hold_every_value() -> None:
+    def too_few(self, options):
+        return {**FourRoomsDomain.attribute_values(self, options), "agent": {"x": (1,)}}
+
+    report = check_domain(broken_domain(FourRoomsTask, attribute_values=too_few), SMALL)
+    problems = problems_of(report, "attribute_values()")
+    assert sorted(problems) == [
+        "agent.x = 2 is not among the values attribute_values() declares for agent.x",
+        "attribute_values() declares no values for agent.y",
+    ]
+
+
 def test_sample_task_must_use_its_generator() -> None:
     class Unseeded(FourRoomsDomain):
         def sample_task(self, options, rng):
@@ -494,7 +506,7 @@ def test_palm_check_refuses_an_unknown_name_or_misplaced_options(capsys) -> None
 
 def test_palm_check_passes_options_to_domains(capsys) -> None:
     assert main(["check", "four_rooms", "--option", "correct_move_probability=0.5", "--quiet"]) == 0
-    assert capsys.readouterr().out.startswith("12 check(s) of 1 thing(s)")
+    assert capsys.readouterr().out.startswith("13 check(s) of 1 thing(s)")
     assert main(["check", "four_rooms", "--option", "layout=huge", "--quiet"]) == 2
     assert "the options given do not validate" in capsys.readouterr().out
 

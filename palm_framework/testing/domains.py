@@ -117,6 +117,10 @@ def check_domain(
         "optional capabilities (is_failure, start_distribution, sample_start)",
         lambda p: _capabilities(task, walked, seed, p),
     )
+    out.run(
+        "attribute_values() holds every value seen",
+        lambda p: _declared_values(domain, parsed[0], task, walked, p),
+    )
     return out.report
 
 
@@ -650,6 +654,41 @@ def _capabilities(task: Any, walked: Sequence[State], seed: int, problems: list[
             )
     if not present:
         return "the task has none of them"
+    return None
+
+
+def _declared_values(
+    domain: Any, options: BaseModel, task: Any, walked: Sequence[State], problems: list[str]
+) -> str | None:
+    """The optional ``DeclaresValues`` capability (what a Gymnasium observation space is
+    built from): every attribute value of the states seen and of the static objects is
+    among the declared ones."""
+    declare = getattr(domain, "attribute_values", None)
+    if not callable(declare):
+        return "the domain does not declare attribute_values()"
+    declared = declare(options)
+    seen: list[tuple[str, str, str, Any]] = []
+    for state in walked:
+        for cls, objects in task.layout.objects.items():
+            for obj in objects:
+                seen += [(cls, obj, a, state.get(obj, a)) for a in task.layout.attributes[cls]]
+    for cls, objects in task.static_objects.items():
+        for obj, attrs in objects.items():
+            seen += [(cls, obj, a, v) for a, v in attrs.items()]
+    reported: set[tuple[str, str]] = set()
+    for cls, obj, attr, value in seen:
+        values = declared.get(cls, {}).get(attr)
+        if (cls, attr) in reported:
+            continue
+        if values is None:
+            reported.add((cls, attr))
+            problems.append(f"attribute_values() declares no values for {cls}.{attr}")
+        elif value not in values:
+            reported.add((cls, attr))
+            problems.append(
+                f"{obj}.{attr} = {value!r} is not among the values attribute_values() "
+                f"declares for {cls}.{attr}"
+            )
     return None
 
 
