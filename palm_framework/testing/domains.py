@@ -191,12 +191,15 @@ def _declarations(domain: Any, problems: list[str]) -> None:
                 )
 
 
-def _mapping(domain: Any, attr: str, spec_type: type, problems: list[str]) -> Mapping[str, Any]:
+def _mapping(
+    domain: Any, attr: str, spec_type: type[Any], problems: list[str]
+) -> Mapping[str, Any]:
     value = getattr(domain, attr, None)
     if not isinstance(value, Mapping):
         problems.append(f"{attr} is {_what(value)}; declare a mapping name -> {spec_type.__name__}")
         return {}
-    good = {}
+    good: dict[str, Any] = {}
+    spec: Any
     for key, spec in value.items():
         if not isinstance(spec, spec_type):
             problems.append(f"{attr}[{key!r}] is {_what(spec)}, not a {spec_type.__name__}")
@@ -586,6 +589,7 @@ def _candidates(
 ) -> list[Any]:
     """Arguments to try for a parameter: an attribute of the same name first (``x`` gets
     x values), else every value of the parameter's type; a few, spread over their range."""
+    pool: list[Any]
     if kind in names:
         pool = sorted(names[kind])
     elif kind == "bool":

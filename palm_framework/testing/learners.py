@@ -11,6 +11,7 @@ interval holding every reward; and two learners seeded alike learn the same mode
 
 from __future__ import annotations
 
+import functools
 import math
 from typing import Any
 
@@ -64,12 +65,16 @@ def check_learner(
         ("bounds", "reward_bounds() is a sane interval holding every reward"),
     ]
     for key, check in checks:
-        out.run(check, lambda p, k=key: p.extend(_first(found.get(k, []))))
+        out.run(check, functools.partial(_found, found.get(key, [])))
     out.run(
         "is deterministic under a seed",
         lambda p: _deterministic(learner, parsed[0], seed, updates, snapshots, p),
     )
     return out.report
+
+
+def _found(found: list[str], problems: list[str]) -> None:
+    problems.extend(_first(found))
 
 
 def _first(problems: list[str], limit: int = 5) -> list[str]:
@@ -157,12 +162,12 @@ def _snapshot(model: Any, space: AbstractSpace) -> Any:
 
 def _feed(learner: Any, seed: int, updates: int, found: dict[str, list[str]], snaps: list[Any]):
     """Feed a seeded stream; record problems by kind in ``found``."""
-    space: AbstractSpace = learner.context.space if hasattr(learner, "context") else None
-    if space is None:  # a learner that keeps no context: find the space it was given
-        space = _space_of(learner)
+    context = getattr(learner, "context", None)
+    space = context.space if isinstance(context, LearnerContext) else _space_of(learner)
     model = learner.model
     rng = np.random.default_rng([seed, 6])
     goal = space.state_id("goal")
+    assert goal is not None
     # each pair's fixed distribution of (next, reward, k): what the learner should find
     dynamics = {}
     for s in range(5):

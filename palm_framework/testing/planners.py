@@ -9,6 +9,7 @@ that changes (a new version without the action the planner chose).
 
 from __future__ import annotations
 
+import functools
 import numbers
 from typing import Any
 
@@ -76,7 +77,8 @@ def check_planner(
         return out.report
     for about, model in sample_models().items():
         out.run(
-            f"returns an applicable action: {about}", lambda p, m=model: _applicable(build(), m, p)
+            f"returns an applicable action: {about}",
+            functools.partial(_applicable_of, build, model),
         )
     out.run("is deterministic under a seed", lambda p: _deterministic(build, p))
     out.run("plans on the new version when the model changes", lambda p: _replans(build(), p))
@@ -112,6 +114,10 @@ def _builds(build: Any, problems: list[str]) -> None:
         return
     if not callable(getattr(made, "plan", None)):
         problems.append("the planner has no plan(model, state) method")
+
+
+def _applicable_of(build: Any, model: FakeModel, problems: list[str]) -> None:
+    _applicable(build(), model, problems)
 
 
 def _live(model: FakeModel) -> list[int]:

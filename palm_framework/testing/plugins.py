@@ -27,6 +27,7 @@ from palm_framework.plugins import (
     ENTRY_POINT_GROUP,
     KINDS,
     OWN_DISTRIBUTION,
+    Kind,
     PluginRegistry,
     Registered,
     UnknownPluginError,
@@ -38,7 +39,7 @@ from palm_framework.testing.planners import check_planner
 from palm_framework.testing.report import CheckReport, CheckResult, assert_checks_pass
 
 #: The kinds the checkers know, in the order they run (other kinds are listed, skipped).
-CHECKED_KINDS = ("domain", "planner", "learner", "hierarchy")
+CHECKED_KINDS: tuple[Kind, ...] = ("domain", "planner", "learner", "hierarchy")
 
 
 def built_in_plugins() -> list[str]:
