@@ -535,3 +535,12 @@ def test_the_plugin_guide_lists_the_built_in_entry_points() -> None:
         f"palm_framework] table as it is; missing {sorted(declared.keys() - listed.keys())}, "
         f"extra {sorted(listed.keys() - declared.keys())}"
     )
+
+
+def test_a_name_the_registry_resolves_can_be_checked(registry) -> None:
+    pytest.importorskip("gymnasium")
+    (record,) = records_of("gym:FrozenLake-v1", registry)
+    assert (record.kind, record.name) == ("domain", "gym:FrozenLake-v1")
+    report = check_registered(record, registry)
+    assert report.subject == "domain gym:FrozenLake-v1"
+    assert problems_of(report, "Options is a pydantic model") == []

@@ -105,6 +105,10 @@ def records_of(target: str, registry: PluginRegistry) -> list[Registered]:
     by_name = [r for r in every if r.name == target]
     if by_name:
         return by_name
+    try:  # a name the registry resolves without listing it (e.g. a "gym:<id>" domain)
+        return [Registered("domain", target, registry.domain(target), "(resolved)", "")]
+    except Exception:
+        pass
     known = {*registry.plugins, *(r.name for r in every), "all"}
     raise UnknownPluginError("plugin or registered name", target, known)
 
