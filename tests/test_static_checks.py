@@ -149,3 +149,17 @@ def test_sharing_across_a_parameter_a_child_reads_is_noted() -> None:
     ((path, message, _),) = notes(data)
     assert path == "subtasks.put.share_model_across"
     assert "children[1].when read(s) but its abstraction does not" in message
+
+
+def test_children_that_can_never_be_applicable_are_named() -> None:
+    data = expert()
+    children = data["subtasks"]["navigate"]["children"]
+    children[0]["when"] = "taxi.y == 'north'"
+    ((path, message, text),) = notes(data)
+    assert (path, text) == ("subtasks.navigate.children[0].when", "taxi.y == 'north'")
+    assert "the child 'north' is never applicable" in message
+    for child in children:
+        child["when"] = "taxi.y == 'north'"
+    ((path, message, _),) = problems(data)
+    assert path == "subtasks.navigate.children"
+    assert "no child of 'navigate' can ever be applicable" in message

@@ -12,6 +12,8 @@ Errors (the hierarchy is refused):
 - **A goal that can never be true on the declared types**, e.g. ``taxi.x == 'R'`` (a number
   is never equal to a text), ``p.in_taxi == 2``, ``taxi.x == None`` (attributes are never
   None), or an ``and`` with such a part.
+- **No child that can ever be applicable**: every child's ``when`` is never true, as above
+  (one such child alone is a warning).
 
 Warnings (allowed, but learning on them is unsound; see docs/hierarchy-language.md):
 
@@ -205,6 +207,19 @@ def check_subtasks(
         path: list[object] = ["subtasks", name]
         if sub.goal is not None:
             errors.extend(_goal_problems(sub, classes, file, path))
+        dead = _dead_children(sub, file, path)
+        if dead and len(dead) == len(sub.children):
+            errors.append(
+                Problem(
+                    file,
+                    json_path([*path, "children"]),
+                    f"no child of {sub.name!r} can ever be applicable (every 'when' is never "
+                    "true), so the subtask can never act, nor reach its goal",
+                    "; ".join(p.text or "" for p in dead),
+                )
+            )
+        else:
+            notes.extend(dead)
         if sub.features is not None:
             kept = Reads()
             for _, expr in sub.features:
@@ -245,6 +260,24 @@ def _goal_problems(
             )
         ]
     return []
+
+
+def _dead_children(sub: Any, file: str, path: list[object]) -> list[Problem]:
+    """A note per child whose ``when`` is never true on the declared types."""
+    dead = []
+    for index, child in enumerate(sub.children):
+        reason = never_true(child.when) if child.when is not None else None
+        if reason:
+            dead.append(
+                Problem(
+                    file,
+                    json_path([*path, "children", index, "when"]),
+                    f"the child {child.task!r} is never applicable: its 'when' is never true "
+                    f"({reason})",
+                    child.when.text,
+                )
+            )
+    return dead
 
 
 def _whole_state(classes: Mapping[str, ClassSpec]) -> Reads:
