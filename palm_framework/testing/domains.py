@@ -540,7 +540,7 @@ def _helpers(domain: Any, task: Any, walked: Sequence[State], problems: list[str
                 except Exception as exc:
                     problems.append(f"{call} in {_show(state)} raised {raised(exc)}")
                     break
-                bad = _type_problem(result, spec.returns, names, none_ok=True)
+                bad = _type_problem(result, spec.returns, names, none_ok=spec.returns in names)
                 if bad:
                     problems.append(
                         f"{call} returned {result!r}, which {bad} (declared "
