@@ -167,6 +167,13 @@ class NeverTerminalTask(FourRoomsTask):
         return nxt, reward, False
 
 
+class NoWestTransitionsTask(FourRoomsTask):
+    def transitions(self, state, action):
+        if action.name == "west":
+            raise NotImplementedError("west is not modelled")
+        return super().transitions(state, action)
+
+
 def broken_domain(task_cls: type, **extra: Any) -> type:
     """Four rooms whose tasks are ``task_cls``; ``extra`` overrides class attributes."""
 
@@ -190,6 +197,15 @@ def test_a_step_that_disagrees_with_transitions_is_named() -> None:
     assert "which transitions() does not list" in problem
     assert "make step() and transitions() describe the same dynamics" in problem
     assert not report.ok and report.problems[0].startswith("sampled steps agree")
+
+
+def test_transitions_that_raise_are_named_with_the_pair() -> None:
+    report = check_domain(broken_domain(NoWestTransitionsTask), SMALL)
+    problems = problems_of(report, "sampled steps agree")
+    assert problems and all(
+        ", west): NotImplementedError: west is not modelled" in p for p in problems
+    )
+    assert "in transitions)" in problems[0]  # where it rose
 
 
 def test_a_step_whose_frequencies_disagree_with_transitions_is_named() -> None:

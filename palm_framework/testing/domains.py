@@ -418,7 +418,10 @@ def _transitions(
             actions = [actions[int(i)] for i in sorted(picked)]
         for action in actions:
             before = len(problems)
-            _one_pair(task, state, action, rng, samples, problems)
+            try:
+                _one_pair(task, state, action, rng, samples, problems)
+            except Exception as exc:
+                problems.append(f"at ({_show(state)}, {action}): {raised(exc)}")
             if len(problems) > before and len(problems) >= 10:
                 return None
     return None
