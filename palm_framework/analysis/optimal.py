@@ -35,9 +35,10 @@ from dataclasses import dataclass
 import numpy as np
 
 from palm_framework.abstract_space import Ending
+from palm_framework.errors import RunError
 from palm_framework.hierarchy.grounding import ChildRef, GroundedSubtask, Grounder
 from palm_framework.hierarchy.loader import Hierarchy
-from palm_framework.protocols import Task
+from palm_framework.protocols import HasTransitions, Task
 from palm_framework.state import Action, State
 from palm_framework.util.ties import TIE_TOLERANCE
 
@@ -63,6 +64,11 @@ class GroundModel:
     """
 
     def __init__(self, task: Task) -> None:
+        if not isinstance(task, HasTransitions):
+            raise RunError(
+                f"the {task.domain} task has no exact transitions (it lacks HasTransitions): "
+                "an exact analysis needs them"
+            )
         self.task = task
         start = task.initial_state()
         self.states: list[State] = [start]
@@ -378,7 +384,10 @@ def flat_values(ground: GroundModel, goals: np.ndarray | None = None) -> np.ndar
     local = np.full(len(ground), -1, dtype=np.int64)
     local[live] = np.arange(len(live))
     local[dead] = len(live) + np.arange(len(dead))  # no choices there: value -inf
-    pair_state, o_pair, o_next, o_weight = [], [], [], []
+    pair_state: list[int] = []
+    o_pair: list[np.ndarray] = []
+    o_next: list[np.ndarray] = []
+    o_weight: list[np.ndarray] = []
     for p, i in enumerate(live.tolist()):
         for action in ground.actions[i]:
             idx, prob = ground.row(i, action)
@@ -547,10 +556,12 @@ class _RecursiveSolver:
         """A child's option model at ground state ``i``; a primitive lasts one step."""
         if ref.subtask is not None:
             return self.solution(ref.subtask).option(i)
-        key = (i, ref.action)
+        action = ref.action
+        assert action is not None  # a child runs a subtask or a primitive action
+        key = (i, action)
         row = self._primitive.get(key)
         if row is None:
-            idx, prob = self.ground.row(i, ref.action)  # type: ignore[arg-type]
+            idx, prob = self.ground.row(i, action)
             row = self._primitive[key] = (idx, np.outer(self.betas, prob))
         return row, 1.0
 

@@ -103,7 +103,7 @@ def option_rows(
         end.append(row.ends)
         mass.append(w * row.weights)
     cols, inverse = np.unique(np.concatenate(end), return_inverse=True)
-    b = np.zeros((n, 2 + len(cols)))
+    b: np.ndarray = np.zeros((n, 2 + len(cols)))
     b[:, 0], b[:, 1] = r, z
     np.add.at(b, (np.concatenate(at), 2 + inverse), np.concatenate(mass))
     if inside.any():

@@ -303,15 +303,15 @@ class SubtaskSolver:
             return
         picked = choice[[self.local[s] for s in order]]
         live = picked >= 0
-        j = np.where(live, picked, 0)
-        ends = np.where(live[:, None], pairs.ends[j], -1)
+        rows_at = np.where(live, picked, 0)
+        ends = np.where(live[:, None], pairs.ends[rows_at], -1)
         position = np.full(len(status), -1, dtype=np.int64)
         position[order] = np.arange(len(order))
         solved = option_rows(
             ends,
-            np.where(live[:, None], pairs.weights[j], 0.0),
-            np.where(live, pairs.raw[j], 0.0),
-            np.where(live, pairs.imagined[j], 0.0),
+            np.where(live[:, None], pairs.weights[rows_at], 0.0),
+            np.where(live, pairs.raw[rows_at], 0.0),
+            np.where(live, pairs.imagined[rows_at], 0.0),
             position,
             status[np.where(ends >= 0, ends, 0)] == END,
             rows,

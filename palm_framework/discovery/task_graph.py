@@ -14,7 +14,7 @@ import json
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Literal
+from typing import Any, Final, Literal
 
 import networkx as nx
 from pydantic import Field, ValidationError
@@ -23,8 +23,8 @@ from palm_framework.errors import Problem, ProblemsError, problems_from_validati
 from palm_framework.util.strict import StrictModel
 from palm_framework.util.suggest import suggest
 
-FORMAT = "palm-task-graph"
-VERSION = 1
+FORMAT: Final = "palm-task-graph"
+VERSION: Final = 1
 
 
 # --------------------------------------------------------------------------- the file format

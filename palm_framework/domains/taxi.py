@@ -267,7 +267,8 @@ class TaxiTask:
         if isinstance(self.options, FuelTaxiOptions):
             self.station = self.options.station
             sx, sy = self.station
-            self.static_objects["station"] = {"F": {"x": sx, "y": sy, "capacity": fuel}}
+            capacity = self.options.fuel
+            self.static_objects["station"] = {"F": {"x": sx, "y": sy, "capacity": capacity}}
         self.layout = StateLayout(
             {"taxi": ["taxi"], "passenger": self.passenger_names},
             {

@@ -124,14 +124,16 @@ def check_run_size(experiment: Experiment) -> None:
 def check_model_objects(experiment: Experiment) -> None:
     """Refuse saved models whose arguments name objects trial 0's task does not have (every
     trial checks its own again when it starts)."""
-    loading = [a for a in experiment.agents if a.loaded and a.hierarchy is not None]
+    loading = [
+        (a.loaded, a.hierarchy) for a in experiment.agents if a.loaded and a.hierarchy is not None
+    ]
     if not loading:
         return
     from palm_framework.experiments.runner import trial_task
     from palm_framework.transfer.store import task_problems
 
     task = trial_task(experiment, 0)
-    problems = [p for a in loading for p in task_problems(a.loaded, a.hierarchy, task)]
+    problems = [p for models, h in loading for p in task_problems(models, h, task)]
     if problems:
         raise ProblemsError(list(dict.fromkeys(problems)))
 

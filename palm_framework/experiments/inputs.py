@@ -82,11 +82,13 @@ def check_inputs(folder: Path, now: dict[str, Any]) -> str | None:
     if then.get("experiment") != now["experiment"]:
         changed.append(f"{folder / 'experiment.json'} changed since the run started")
     for kind, noun in (("hierarchies", "hierarchy"), ("models", "saved model")):
-        before = then.get(kind) if isinstance(then.get(kind), dict) else {}
+        recorded = then.get(kind)
+        before = recorded if isinstance(recorded, dict) else {}
         for file in sorted(set(before) | set(now[kind])):
             if before.get(file) != now[kind].get(file):
                 changed.append(f"the {noun} {file} changed since the run started")
-    before = then.get("plugins") if isinstance(then.get("plugins"), dict) else {}
+    recorded = then.get("plugins")
+    before = recorded if isinstance(recorded, dict) else {}
     for name, package in sorted(before.items()):
         found = now["plugins"].get(name)
         if found != package:

@@ -67,7 +67,8 @@ def read_run(folder: Path) -> RunFolder:
     rows = _checked_rows(path)
     if not rows:
         raise ProblemsError([Problem(str(path), "", "no episodes in it")])
-    agents = data.get("agents") if isinstance(data.get("agents"), list) else []
+    listed = data.get("agents")
+    agents = listed if isinstance(listed, list) else []
     labels = [str(a.get("label")) for a in agents if isinstance(a, dict)]
     labels += sorted({r["agent"] for r in rows} - set(labels))
     present = {r["agent"] for r in rows}

@@ -93,7 +93,11 @@ def write_sweep_summary(
         header = ["point", *paths, "agent", "trials", "episodes", "last_episodes"]
         writer.writerow(header + [c for m in measures for c in (m, f"{m}_ci")])
         for r in table:
-            cells = [r.point, *(value_text(r.settings.get(p)) for p in paths), r.agent]
+            cells: list[object] = [
+                r.point,
+                *(value_text(r.settings.get(p)) for p in paths),
+                r.agent,
+            ]
             cells += [r.trials, r.episodes, r.last_episodes]
             for m in measures:
                 ci: MeanCI = getattr(r, m)

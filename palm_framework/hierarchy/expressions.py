@@ -863,9 +863,9 @@ class _Checker:
         if name == "abs":
             if len(node.args) != 1:
                 raise self.fail(node, f"abs() takes 1 argument, got {len(node.args)}")
-            (arg,) = (self.visit(a) for a in node.args)
-            self.need_number(node.args[0], arg, "abs()")
-            return Apply(abs, (arg,), "int" if arg.type == "bool" else arg.type)
+            (operand,) = (self.visit(a) for a in node.args)
+            self.need_number(node.args[0], operand, "abs()")
+            return Apply(abs, (operand,), "int" if operand.type == "bool" else operand.type)
         if name in ("min", "max") and len(node.args) >= 2:
             args = tuple(self.visit(a) for a in node.args)
             types = {a.type for a in args}

@@ -48,9 +48,12 @@ from palm_framework.hierarchy.schema import (
     SubtaskSpec,
 )
 from palm_framework.hierarchy.static_checks import check_subtasks
-from palm_framework.plugins import validate_settings
+from palm_framework.plugins import Kind, validate_settings
 from palm_framework.protocols import Domain, PseudoRewards
 from palm_framework.util.suggest import suggest
+
+#: The plugins a subtask chooses (each may have a default for the whole hierarchy).
+SUBTASK_PLUGINS: tuple[Kind, ...] = ("planner", "learner")
 
 
 class Loop(NamedTuple):
@@ -403,7 +406,7 @@ class _Checker:
         subtasks: dict[str, CheckedSubtask] = {}
         for name, sub in spec.subtasks.items():
             if domain is None:  # without a domain, only what does not need one is checked
-                for kind in ("planner", "learner"):
+                for kind in SUBTASK_PLUGINS:
                     choice = getattr(sub, kind)
                     if choice is not None:
                         self.plugin(kind, choice, ["subtasks", name, kind])
@@ -452,7 +455,7 @@ class _Checker:
 
     # plugins --------------------------------------------------------------------------
 
-    def plugin(self, kind: str, choice: PluginChoice, path: list[object]) -> PluginUse | None:
+    def plugin(self, kind: Kind, choice: PluginChoice, path: list[object]) -> PluginUse | None:
         lookup = self.registry.planner if kind == "planner" else self.registry.learner
         try:
             cls = lookup(choice.name)

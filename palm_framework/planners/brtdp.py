@@ -229,8 +229,8 @@ class BRTDP:
         if entry is not None and entry.version == model.version:
             action = entry.decisions.get(state)
             if action is not None:
-                lo, up = entry.lo[state], entry.up[state]
-                self.last_report = BoundsReport(0, lo, up, True, len(entry.rows) - 1, True)
+                low, up = entry.lo[state], entry.up[state]
+                self.last_report = BoundsReport(0, low, up, True, len(entry.rows) - 1, True)
                 return action
         actions = self._check_root(model, state)
         if len(actions) == 1:  # nothing to choose: no trials
