@@ -204,6 +204,61 @@ class LearnedModel(Protocol):
         ...
 
 
+class OutcomeArrays(NamedTuple):
+    """The outcomes of some states' applicable actions, flattened in two CSR-style levels.
+
+    For the ``i``-th state asked, its pairs (one per applicable action, in ``actions``
+    order) are ``pair_start[i]:pair_start[i + 1]``; pair ``j`` is action ``action[j]`` and
+    its outcomes are ``outcome_start[j]:outcome_start[j + 1]``, each a next state id (or
+    ``IMAGINED``), a probability, a reward and a discount ``gamma**k`` (computed with
+    :func:`discounts`, so that every path to the planner gives the same bits).  A terminal
+    state, or one without actions, has no pairs.
+    """
+
+    pair_start: np.ndarray  # int64, one more than the states asked
+    action: np.ndarray  # int64 per pair
+    outcome_start: np.ndarray  # int64, one more than the pairs
+    next_state: np.ndarray  # int64 per outcome
+    probability: np.ndarray  # float64 per outcome
+    reward: np.ndarray  # float64 per outcome
+    discount: np.ndarray  # float64 per outcome: gamma**k
+
+
+def discounts(gamma: float, k: np.ndarray) -> np.ndarray:
+    """``gamma**k`` per outcome, the one way every model and planner computes it."""
+    return np.power(float(gamma), np.asarray(k, dtype=np.float64))
+
+
+@runtime_checkable
+class HasOutcomeArrays(Protocol):
+    """An optional capability of a :class:`LearnedModel`: its rows as arrays.
+
+    A planner that sweeps the model (value iteration) asks for it with ``isinstance`` and
+    then reads the rows of many states in one call, with no Python object per outcome;
+    without it, it reads ``actions``/``outcomes`` state by state.  R-MAX's and E3's models
+    and the exact analysis's ground model have it.
+    """
+
+    def outcome_arrays(self, states: Sequence[int]) -> OutcomeArrays: ...
+
+
+@runtime_checkable
+class HasChangeLog(Protocol):
+    """An optional capability of a :class:`LearnedModel`: which states changed, and since when.
+
+    ``change_mark()`` is an opaque mark of the model as it is now; ``changed_since(mark)``
+    lists the states whose actions, ending or any action's outcomes changed after it (new
+    states included; repeats allowed), or None when anything may have changed (the log was
+    started afresh).  A planner keeps its flattened rows between versions and reads again
+    only these states; without it, it compares every row it uses at each new version.
+    R-MAX's and E3's models have it.
+    """
+
+    def change_mark(self) -> Any: ...
+
+    def changed_since(self, mark: Any) -> Sequence[int] | None: ...
+
+
 @dataclass(frozen=True)
 class PseudoRewards:
     """A subtask's pseudo-reward: on reaching its goal, its failure, and on any other step."""

@@ -20,6 +20,8 @@ from palm_framework.planners.value_iteration import ValueIteration, ValueIterati
 from palm_framework.plugins import default_registry
 from palm_framework.protocols import (
     IMAGINED,
+    HasChangeLog,
+    HasOutcomeArrays,
     LearnedModel,
     LearnerContext,
     ModelLearner,
@@ -375,12 +377,30 @@ def test_the_change_log_lets_a_plan_outlive_changes_it_cannot_see() -> None:
     fresh = ValueIteration(ValueIterationSettings(), np.random.default_rng(0))
     _, _, q = fresh.solve(model, 0)
     assert q[0][action] == max(q[0].values())
-    # the row handed to planners is one object while the state is unchanged
-    assert model.outcome_rows(2) is model.outcome_rows(2)
-    before = model.outcome_rows(2)
+    # the rows handed to planners as arrays are the outcomes, flattened
     learner.update(2, 1, 2, -1.0, 1)
-    assert model.outcome_rows(2) is not before
-    assert model.outcome_rows(2) == tuple(model.outcomes(2, a) for a in model.actions(2))
+    assert isinstance(model, HasOutcomeArrays) and isinstance(model, HasChangeLog)
+    rows = model.outcome_arrays([2, 0])
+    flat = [
+        (a, o.next_state, o.probability, o.reward, model.gamma**o.k)
+        for s in (2, 0)
+        for a in model.actions(s)
+        for o in model.outcomes(s, a)
+    ]
+    got = []
+    for i in range(2):
+        for j in range(rows.pair_start[i], rows.pair_start[i + 1]):
+            for o in range(rows.outcome_start[j], rows.outcome_start[j + 1]):
+                got.append(
+                    (
+                        int(rows.action[j]),
+                        int(rows.next_state[o]),
+                        float(rows.probability[o]),
+                        float(rows.reward[o]),
+                        float(rows.discount[o]),
+                    )
+                )
+    assert got == flat
 
 
 def test_loading_counts_invalidates_every_plan() -> None:

@@ -22,12 +22,20 @@ import math
 from collections.abc import Callable, Mapping, Sequence
 from typing import Any, Literal
 
+import numpy as np
 from pydantic import BaseModel, Field
 
 from palm_framework.abstract_space import AbstractSpace
 from palm_framework.hookspecs import hookimpl
 from palm_framework.learners.counts import CountsData, Pair, Tally, counts_data, read_counts
-from palm_framework.protocols import IMAGINED, LearnerContext, Outcome, PseudoRewards
+from palm_framework.protocols import (
+    IMAGINED,
+    LearnerContext,
+    Outcome,
+    OutcomeArrays,
+    PseudoRewards,
+    discounts,
+)
 
 #: The counts format this learner exports and loads (see palm_framework.learners.counts).
 COUNTS_FORMAT = "rmax-counts/1"
@@ -69,7 +77,6 @@ class RMaxModel:
         "_log_epoch",
         "_max_seen",
         "_min_seen",
-        "_rows",
         "_unknown",
         "failure_possible",
         "gamma",
@@ -94,8 +101,6 @@ class RMaxModel:
         self.vmax = vmax
         self._unknown: tuple[Outcome, ...] = (Outcome(1.0, IMAGINED, vmax, 1),)
         self._known: dict[Pair, tuple[Outcome, ...]] = {}
-        #: state -> (its applicable actions, their outcomes), rebuilt when either changes
-        self._rows: dict[int, tuple[tuple[int, ...], tuple[tuple[Outcome, ...], ...]]] = {}
         self._changes = 0
         #: the state of every change of a pair since the log was last started, in order
         self._changed: list[int] = []
@@ -134,20 +139,29 @@ class RMaxModel:
         self._changed = []
         self._log_epoch += 1
 
-    def outcome_rows(self, state: int) -> tuple[tuple[Outcome, ...], ...]:
-        """The outcomes of every applicable action of ``state``, in ``actions`` order.
-
-        The same tuple object is returned until the state's actions or outcomes change, so a
-        planner can tell an unchanged state by identity (see ``ValueIteration``).
-        """
-        acts = self.space.applicable[state]
-        cached = self._rows.get(state)
-        if cached is not None and cached[0] is acts:
-            return cached[1]
-        known, unknown = self._known, self._unknown
-        row = tuple([known.get((state, a), unknown) for a in acts])
-        self._rows[state] = (acts, row)
-        return row
+    def outcome_arrays(self, states: Sequence[int]) -> OutcomeArrays:
+        """The rows of ``states`` in one go (:class:`~palm_framework.protocols.HasOutcomeArrays`):
+        per applicable action its frozen outcomes, or the imagined step of an unknown pair."""
+        applicable, known, unknown = self.space.applicable, self._known, self._unknown
+        pair_start, outcome_start = [0], [0]
+        acts: list[int] = []
+        flat: list[Outcome] = []
+        for s in states:
+            for a in applicable[s]:  # no actions where the state ends the subtask
+                flat.extend(known.get((s, a), unknown))
+                acts.append(a)
+                outcome_start.append(len(flat))
+            pair_start.append(len(acts))
+        table = np.array(flat, dtype=np.float64).reshape(-1, 4)
+        return OutcomeArrays(
+            np.array(pair_start, dtype=np.int64),
+            np.array(acts, dtype=np.int64),
+            np.array(outcome_start, dtype=np.int64),
+            table[:, 1].astype(np.int64),
+            table[:, 0],
+            table[:, 2],
+            discounts(self.gamma, table[:, 3]),
+        )
 
     def reward_bounds(self) -> tuple[float, float]:
         """Bounds over the pseudo-rewards the subtask can give (its failure's only if it has
@@ -170,7 +184,6 @@ class RMaxModel:
             self._min_seen = min(self._min_seen, o.reward)
             self._max_seen = max(self._max_seen, o.reward)
         self._known[pair] = outs
-        self._rows.pop(pair[0], None)
         self._changed.append(pair[0])
         if len(self._changed) >= CHANGE_LOG_LIMIT:
             self._restart_log()
@@ -252,7 +265,6 @@ class RMax:
         model = self._model
         self._tries, self._tally = tries, tallies
         model._known.clear()
-        model._rows.clear()
         model._min_seen, model._max_seen = math.inf, -math.inf
         for pair, tally in sorted(tallies.items()):
             if tries[pair] >= self.m:

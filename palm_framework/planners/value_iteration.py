@@ -2,25 +2,39 @@
 
 PALM plans at every decision, but a plan only changes when the model does, so the greedy
 policy over the reachable set is kept per ``(model, model.version)`` and a decision on an
-unchanged model is a dictionary lookup.  A replan flattens every (state, action) pair and its
-multi-time outcomes into arrays and sweeps them with numpy, warm-started from the values the
-same model had last time.
+unchanged model is a dictionary lookup.
+
+A replan is incremental.  The model's rows are kept flattened between versions
+(:class:`~palm_framework.planners.flat_model.FlatModel`) and only the states in the model's
+change log are read again (:class:`~palm_framework.protocols.HasChangeLog`), as arrays when
+the model hands them over (:class:`~palm_framework.protocols.HasOutcomeArrays`; a model
+with neither is read through ``outcomes`` and its rows compared, as before).  The sweeps
+start from the values the same model had last time, and after the first sweep only the
+states that can reach a value it moved are swept again (:func:`~palm_framework.planners.
+kernel.sweep`): every other value is already what a further sweep would give, bit for bit.
+So the values, the number of sweeps and therefore the plans are exactly those of sweeping
+every reachable state from the same warm start, which is what this planner did before.
 """
 
 from __future__ import annotations
 
-from collections.abc import Callable, Sequence
+from collections.abc import Callable
 from dataclasses import dataclass
-from itertools import chain
 from typing import Any
 
 import numpy as np
 from pydantic import BaseModel, Field
 
 from palm_framework.hookspecs import hookimpl
+from palm_framework.planners.flat_model import FlatModel, arrays_from_outcomes
+from palm_framework.planners.kernel import q_small, sweep, sweep_small
 from palm_framework.planners.model_cache import ModelCache
-from palm_framework.protocols import IMAGINED, LearnedModel, Outcome
+from palm_framework.protocols import HasChangeLog, HasOutcomeArrays, LearnedModel
 from palm_framework.util.ties import TIE_TOLERANCE
+
+#: Systems of at most this many reachable states are swept in plain Python (see
+#: :func:`~palm_framework.planners.kernel.sweep_small`); larger ones by the array kernel.
+SMALL_SYSTEM = 24
 
 
 class ValueIterationSettings(BaseModel, extra="forbid"):
@@ -45,21 +59,8 @@ class PlanReport:
     cached: bool
 
 
-@dataclass(slots=True)
-class _Solution:
-    """The flattened reachable SMDP and its solved values (positions, not state ids)."""
-
-    states: list[int]  # reachable state ids, discovery order
-    active: np.ndarray  # positions in ``states`` of states that have actions
-    pair_action: np.ndarray  # action id of each pair; pairs grouped by active state
-    seg_starts: np.ndarray  # first pair of each active state
-    q: np.ndarray  # Q of each pair under ``v``
-    v: np.ndarray  # value of each active state
-    report: PlanReport
-
-
 class _Entry:
-    """What is kept for one model: its plan for one version, warm values, outcome arrays.
+    """What is kept for one model: its flattened rows, warm values, its plan for one version.
 
     The plan keeps the Q-values of the reachable pairs; the greedy action of a state is
     drawn the first time that state is planned at, then kept for the version (most states
@@ -68,16 +69,18 @@ class _Entry:
 
     __slots__ = (
         "actions",
+        "arrays",
         "bounds",
+        "flat",
         "hit_report",
         "index",
         "last",
+        "logged",
         "mark",
         "policy",
         "preferred",
         "qs",
         "roots",
-        "rows",
         "states",
         "values",
         "version",
@@ -88,14 +91,17 @@ class _Entry:
         self.roots: list[int] = []
         self.index: dict[int, int] = {}  # state id -> position in the plan
         self.states: list[int] = []  # position in the plan -> state id
-        self.mark: Any = None  # the model's change mark when the plan was made, if it has one
+        self.mark: Any = None  # the model's change mark when its rows were last read
         self.policy: dict[int, int] = {}  # position -> greedy action drawn for it
         self.qs: list[float] = []  # Q of every pair of the plan
         self.actions: list[int] = []  # action id of every pair
         self.bounds: list[tuple[int, int]] = []  # per position: its pairs, (0, 0) if none
         self.hit_report: PlanReport | None = None
-        self.values: dict[int, float] = {}  # warm start: last value of each state id
-        self.rows: dict[int, _Row] = {}  # state id -> its flattened actions and outcomes
+        self.flat = FlatModel()  # the model's rows, kept between versions
+        self.values: list[float] = []  # warm start: last value of each slot of ``flat``
+        #: the model's declared capabilities, probed once (None: not yet)
+        self.logged: bool | None = None
+        self.arrays = False
         #: state id -> the action last chosen there, under any version (see ``choices``)
         self.last: dict[int, int] = {}
         #: state id -> the action to take among tied ones instead of drawing (see ``prefer``)
@@ -103,58 +109,25 @@ class _Entry:
 
 
 @dataclass(slots=True)
-class _Row:
-    """One state's actions and their outcomes, flattened; reused while they compare equal.
+class _Solution:
+    """The reachable SMDP and its solved values (positions in ``states``)."""
 
-    ``actions`` and ``outcomes`` are tuples (copies if the model handed out lists), so an
-    equality test against what the model returns now is exact and, for the same objects,
-    costs one identity check each.
-    """
-
-    actions: tuple[int, ...]
-    outcomes: tuple[Sequence[Outcome], ...]
-    table: np.ndarray  # (n, 4): probability, next state, reward, k of every outcome
-    lengths: list[int]  # outcomes per action
-    nexts: tuple[int, ...]  # distinct real successors
-
-
-def _row(actions: Sequence[int], outcomes: tuple[Sequence[Outcome], ...]) -> _Row:
-    """Flatten one state's outcomes, checking their successor ids."""
-    nexts: dict[int, None] = {}
-    for outs in outcomes:
-        for o in outs:
-            nxt = int(o[1])
-            if nxt >= 0:
-                nexts[nxt] = None
-            elif nxt != IMAGINED:
-                raise ValueError(f"outcome {o!r} names next state {nxt}; ids are >= 0 or IMAGINED")
-    flat = [o for outs in outcomes for o in outs]
-    if any(len(o) != 4 for o in flat):
-        raise ValueError("an outcome is (probability, next_state, reward, k)")
-    table = np.fromiter(chain.from_iterable(flat), np.float64, 4 * len(flat)).reshape(-1, 4)
-    if not all(type(outs) is tuple for outs in outcomes):
-        outcomes = tuple(tuple(outs) for outs in outcomes)
-    return _Row(tuple(actions), outcomes, table, [len(o) for o in outcomes], tuple(nexts))
-
-
-def _positions(active_ids: np.ndarray, next_ids: np.ndarray, max_id: int) -> np.ndarray:
-    """Position among ``active_ids`` of each next state id, -1 for any other (absorbing)."""
-    if max_id < 4 * len(active_ids) + 65536:  # ids are interned small integers: a table
-        lut = np.full(max_id + 2, -1, dtype=np.int64)  # lut[-1] stays -1 for IMAGINED
-        lut[active_ids] = np.arange(len(active_ids))
-        return lut[next_ids]
-    where = dict(zip(active_ids.tolist(), range(len(active_ids)), strict=True))
-    return np.fromiter((where.get(x, -1) for x in next_ids.tolist()), np.int64, len(next_ids))
+    states: list[int]  # reachable state ids, the roots first
+    active: list[int]  # positions in ``states`` of states that have actions
+    pair_action: list[int]  # action id of each pair; pairs grouped by active state
+    seg_starts: list[int]  # first pair of each active state
+    q: list[float]  # Q of each pair under ``v``
+    v: list[float]  # value of each active state
+    report: PlanReport
 
 
 class ValueIteration:
     """Greedy planner by value iteration on the reachable states, one cached plan per model.
 
     Planning from ``state`` covers every state reachable from it (and from the other states
-    planned at under the same model version) through ``model.outcomes``.  Terminal states,
-    states without actions and the imagined state (``IMAGINED``) are absorbing with value 0.
-    A state's flattened outcomes are kept and reused while the model returns equal actions
-    and outcomes for it (tuples are compared, by identity first, lists always rebuilt).
+    planned at under the same model version) through the model's outcomes.  Terminal
+    states, states without actions and the imagined state (``IMAGINED``) are absorbing with
+    value 0.  See the module docstring for what is kept between versions.
     """
 
     Settings = ValueIterationSettings
@@ -184,17 +157,16 @@ class ValueIteration:
         roots = [*entry.roots, state] if entry.version == version else [state]
         sol = self._compute(model, entry, roots)
         bounds = [(0, 0)] * len(sol.states)
-        cuts = [*sol.seg_starts.tolist(), len(sol.pair_action)]
-        for j, pos in enumerate(sol.active.tolist()):
+        cuts = [*sol.seg_starts, len(sol.pair_action)]
+        for j, pos in enumerate(sol.active):
             bounds[pos] = (cuts[j], cuts[j + 1])
         entry.version = version
-        entry.mark = model.change_mark() if hasattr(model, "changed_since") else None
         entry.roots = roots
         entry.index = {s: i for i, s in enumerate(sol.states)}
         entry.states = sol.states
         entry.policy = {}
-        entry.qs = sol.q.tolist()
-        entry.actions = sol.pair_action.tolist()
+        entry.qs = sol.q
+        entry.actions = sol.pair_action
         entry.bounds = bounds
         r = sol.report
         entry.hit_report = PlanReport(r.states, 0, r.max_delta, r.converged, cached=True)
@@ -207,19 +179,22 @@ class ValueIteration:
         """Whether the cached plan is the one the model's current version would give.
 
         A plan covers a set of states closed under the model's successors, so it is still
-        exact when no state of that set changed since it was made: a model that keeps a
-        change log (``change_mark``/``changed_since``, as R-MAX does) lets most changes
-        elsewhere in the model skip the replan.
+        exact when no state of that set changed since it was made: a model with a change
+        log (:class:`~palm_framework.protocols.HasChangeLog`, as R-MAX's has) lets most
+        changes elsewhere in the model skip the replan.
         """
         version = model.version
         if entry.version == version:
             return True
-        if entry.mark is None:
+        if not entry.logged or entry.mark is None:
             return False
         changed = model.changed_since(entry.mark)  # type: ignore[attr-defined]
-        index = entry.index
-        if changed is None or any(c in index for c in changed):
+        if changed is None:
             return False
+        index = entry.index
+        if any(c in index for c in changed):
+            return False
+        entry.flat.forget_rows(changed)
         entry.version = version
         entry.mark = model.change_mark()  # type: ignore[attr-defined]
         return True
@@ -273,10 +248,10 @@ class ValueIteration:
         values = np.zeros(len(sol.states))
         values[sol.active] = sol.v
         q: dict[int, dict[int, float]] = {}
-        bounds = [*sol.seg_starts.tolist(), len(sol.pair_action)]
-        actions = sol.pair_action.tolist()
-        qs = sol.q.tolist()
-        for j, pos in enumerate(sol.active.tolist()):
+        bounds = [*sol.seg_starts, len(sol.pair_action)]
+        actions = sol.pair_action
+        qs = sol.q
+        for j, pos in enumerate(sol.active):
             lo, hi = bounds[j], bounds[j + 1]
             q[sol.states[pos]] = dict(zip(actions[lo:hi], qs[lo:hi], strict=True))
         return sol.states, values, q
@@ -290,89 +265,96 @@ class ValueIteration:
         if not model.actions(state):
             raise ValueError(f"state {state} has no applicable actions: cannot plan there")
 
+    @staticmethod
+    def _catch_up(model: LearnedModel, entry: _Entry) -> None:
+        """Mark the kept rows the model changed since they were read as to be read again."""
+        if entry.logged is None:
+            entry.logged = isinstance(model, HasChangeLog)
+            entry.arrays = isinstance(model, HasOutcomeArrays)
+        flat = entry.flat
+        if not entry.logged:
+            flat.forget_rows(None)  # no log: every row is compared again
+            return
+        changed = None if entry.mark is None else model.changed_since(entry.mark)  # type: ignore[attr-defined]
+        entry.mark = model.change_mark()  # type: ignore[attr-defined]
+        flat.forget_rows(changed)
+
+    @staticmethod
+    def _reader(model: LearnedModel, entry: _Entry) -> Callable[[list[int]], None]:
+        """What reads the rows of stale slots from the model into ``entry.flat``."""
+        flat = entry.flat
+        ids = flat.ids
+        if entry.arrays:
+
+            def read_arrays(slots: list[int]) -> None:
+                flat.install(slots, model.outcome_arrays([ids[i] for i in slots]))  # type: ignore[attr-defined]
+
+            return read_arrays
+        gamma = float(model.gamma)
+        actions_of, outcomes_of, is_terminal = model.actions, model.outcomes, model.is_terminal
+        read = flat.read
+
+        def read_outcomes(slots: list[int]) -> None:
+            fresh = flat.fresh
+            changed: list[int] = []
+            acts_of: list[tuple[int, ...]] = []
+            outs_of: list[tuple[Any, ...]] = []
+            for slot in slots:
+                s = ids[slot]
+                acts = () if is_terminal(s) else tuple(actions_of(s))
+                outs = tuple([outcomes_of(s, a) for a in acts])
+                old = read.get(slot)
+                if old is not None and old[0] == acts and old[1] == outs:
+                    fresh[slot] = 1  # unchanged (tuples compare by identity first)
+                    continue
+                # Lists may be mutated later: keep copies, so the comparison stays exact.
+                if not all(type(o) is tuple for o in outs):
+                    outs = tuple(tuple(o) for o in outs)
+                read[slot] = (acts, outs)
+                changed.append(slot)
+                acts_of.append(acts)
+                outs_of.append(outs)
+            if changed:
+                flat.install(changed, arrays_from_outcomes(acts_of, outs_of, gamma))
+
+        return read_outcomes
+
     def _compute(self, model: LearnedModel, entry: _Entry, roots: list[int]) -> _Solution:
-        """Flatten the SMDP reachable from ``roots`` and sweep it to convergence."""
-        states: list[int] = []
-        index: dict[int, int] = {}
-        for s in roots:
-            if s not in index:
-                index[s] = len(states)
-                states.append(s)
-        active: list[int] = []
-        seg_starts: list[int] = []
-        pair_action: list[int] = []
-        tables: list[np.ndarray] = []
-        lengths: list[int] = []
-        rows = entry.rows
-        actions_of = model.actions
-        outcomes_of = model.outcomes
-        is_terminal = model.is_terminal
-        # A model may hand out each state's outcomes as one tuple that stays the same object
-        # while the state is unchanged (R-MAX does): then one identity test reuses the row.
-        outcome_rows = getattr(model, "outcome_rows", None)
-        pos = 0
-        while pos < len(states):
-            s = states[pos]
-            acts = () if is_terminal(s) else actions_of(s)
-            if acts:
-                row = rows.get(s)
-                if outcome_rows is not None:
-                    outs = outcome_rows(s)
-                    stale = row is None or row.outcomes is not outs or row.actions != acts
-                else:
-                    outs = tuple([outcomes_of(s, a) for a in acts])
-                    stale = row is None or row.actions != acts or row.outcomes != outs
-                if stale:
-                    row = rows[s] = _row(acts, outs)
-                active.append(pos)
-                seg_starts.append(len(pair_action))
-                pair_action.extend(row.actions)
-                tables.append(row.table)
-                lengths.extend(row.lengths)
-                for nxt in row.nexts:
-                    if nxt not in index:
-                        index[nxt] = len(states)
-                        states.append(nxt)
-            pos += 1
-
-        n_pairs = len(pair_action)
-        flat = np.concatenate(tables)
-        o_pair = np.repeat(np.arange(n_pairs), lengths)
-        prob, nxt_id, reward, k = flat[:, 0], flat[:, 1].astype(np.int64), flat[:, 2], flat[:, 3]
-        # Expected immediate reward of each pair, and the discounted successor weights of
-        # the outcomes whose successor has a value to sweep (absorbing ones are worth 0).
-        r_bar = np.bincount(o_pair, weights=prob * reward, minlength=n_pairs)
-        ids = np.asarray(states, dtype=np.int64)
-        active_arr = np.asarray(active, dtype=np.int64)
-        active_ids = ids[active_arr]
-        o_next = _positions(active_ids, nxt_id, int(ids.max()))
-        keep = o_next >= 0
-        o_next = o_next[keep]
-        o_pair_k = o_pair[keep]
-        o_weight = (prob * np.power(float(model.gamma), k))[keep]
-
+        """Bring the kept rows up to date on the states reachable from ``roots`` and sweep."""
+        self._catch_up(model, entry)
+        flat = entry.flat
+        order = flat.reachable([flat.slot(r) for r in roots], self._reader(model, entry))
         values = entry.values
-        active_list = active_ids.tolist()
-        v = np.array([values.get(s, 0.0) for s in active_list], dtype=np.float64)
-        starts = np.asarray(seg_starts, dtype=np.int64)
-        max_delta, max_sweeps = self.settings.max_delta, self.settings.max_sweeps
-        sweeps, delta, converged = 0, float("inf"), False
-        reduce_max = np.maximum.reduceat
-        while sweeps < max_sweeps:
-            q = r_bar + np.bincount(o_pair_k, weights=o_weight * v[o_next], minlength=n_pairs)
-            v_new = reduce_max(q, starts)
-            delta = float(np.max(np.abs(v_new - v)))
-            v = v_new
-            sweeps += 1
-            if delta < max_delta:
-                converged = True
-                break
-        q = r_bar + np.bincount(o_pair_k, weights=o_weight * v[o_next], minlength=n_pairs)
-        values.update(zip(active_list, v.tolist(), strict=True))
-        report = PlanReport(len(states), sweeps, delta, converged, cached=False)
-        return _Solution(
-            states, active_arr, np.asarray(pair_action, dtype=np.int64), starts, q, v, report
-        )
+        if len(values) < len(flat):
+            values.extend([0.0] * (len(flat) - len(values)))
+        s = self.settings
+        ids = flat.ids
+        states = [ids[i] for i in order]
+        if len(order) <= SMALL_SYSTEM:
+            active, slots, rows = flat.small_system(order)
+            v, sweeps, delta, converged = sweep_small(
+                rows, [values[x] for x in slots], s.max_delta, s.max_sweeps
+            )
+            q = q_small(rows, v)
+            pair_action = [a for pairs in rows for a, _, _ in pairs]
+            starts, at = [], 0
+            for pairs in rows:
+                starts.append(at)
+                at += len(pairs)
+        else:
+            matrix, active_arr, slots_arr, actions_arr = flat.system(order)
+            result = sweep(
+                matrix, np.array([values[x] for x in slots_arr.tolist()]), s.max_delta, s.max_sweeps
+            )
+            v = result.v.tolist()
+            sweeps, delta, converged = result.sweeps, result.max_delta, result.converged
+            q = matrix.q(result.v).tolist()
+            active, slots = active_arr.tolist(), slots_arr.tolist()
+            pair_action, starts = actions_arr.tolist(), matrix.starts.tolist()
+        for x, value in zip(slots, v, strict=True):
+            values[x] = value
+        report = PlanReport(len(order), sweeps, delta, converged, cached=False)
+        return _Solution(states, active, pair_action, starts, q, v, report)
 
 
 def solve(
