@@ -58,7 +58,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         return EXIT_BAD_INPUT
     except RunError as err:
         print(f"error: {err}; the rows of finished episodes are kept", file=sys.stderr)
-        return 1
+        return err.exit_code
     except KeyboardInterrupt:
         print("interrupted; the rows of finished episodes are kept", file=sys.stderr)
         return 130
@@ -486,7 +486,7 @@ def _run_claimed(
         return 130
     except RunError as err:
         print(f"error: {err}; {_kept(out)}", file=sys.stderr)
-        return 1
+        return err.exit_code
     last = min(spec.summary_episodes, spec.episodes)
     print(format_summary(summarize(read_rows(path), last), last))
     print(f"episodes: {path}")
@@ -650,10 +650,11 @@ def _cmd_validate(args: argparse.Namespace) -> int:
 
 
 def _cmd_schema(args: argparse.Namespace) -> int:
-    from palm_framework.experiments.config import ExperimentSpec
+    from palm_framework.experiments.config import experiment_model
     from palm_framework.hierarchy.schema import HierarchySpec
 
-    model = HierarchySpec if args.kind == "hierarchy" else ExperimentSpec
+    # an experiment's agents: one entry shape per agent kind the plugins register
+    model = HierarchySpec if args.kind == "hierarchy" else experiment_model(_registry(args))
     print(json.dumps(model.model_json_schema(by_alias=True), indent=2))
     return 0
 
@@ -724,6 +725,7 @@ def _cmd_show(args: argparse.Namespace) -> int:
 
 
 def _cmd_play(args: argparse.Namespace) -> int:
+    from palm_framework.agent.episode import run_episode
     from palm_framework.experiments.config import load_experiment
     from palm_framework.experiments.runner import make_agent, trial_task
 
@@ -741,7 +743,7 @@ def _cmd_play(args: argparse.Namespace) -> int:
                            args.train))  # fmt: skip
         return 0
     for _ in range(args.train):
-        palm.run_episode(env_rng)
+        run_episode(palm, env_rng)
     shown = 0
 
     def show(stack: list[str], action: Any, state: Any, reward: float) -> None:
@@ -754,7 +756,7 @@ def _cmd_play(args: argparse.Namespace) -> int:
     print(f"{agent.spec.label} after {args.train} training episode(s); start:")
     print(task.render(task.initial_state()))
     palm.on_step = show
-    result = palm.run_episode(env_rng)
+    result = run_episode(palm, env_rng)
     if shown > args.max_steps:
         print(f"... {shown - args.max_steps} more steps not shown")
     print(
@@ -838,9 +840,30 @@ def _cmd_optimum(args: argparse.Namespace) -> int:
     experiment = with_options(experiment, _option_values(args.option))
     _check_states(experiment, args.trial)
     task = trial_task(experiment, args.trial)
+    _require_transitions(experiment, task, "palm optimum")
     hierarchies = {a.spec.label: a.hierarchy for a in experiment.agents if a.hierarchy is not None}
     print(optimum_report(hierarchies, task))
     return 0
+
+
+def _require_transitions(experiment: Any, task: Any, command: str) -> None:
+    """Refuse, by name, a task that is a simulator only (no exact transitions)."""
+    from palm_framework.protocols import HasTransitions
+
+    if not isinstance(task, HasTransitions):
+        domain = experiment.spec.domain
+        raise ProblemsError(
+            [
+                Problem(
+                    experiment.source,
+                    "domain",
+                    f"{command} needs the task's exact transitions, and the {domain} task has "
+                    "none: it lacks the HasTransitions capability (transitions(state, action)) "
+                    "and is a simulator only",
+                    domain,
+                )
+            ]
+        )
 
 
 def _check_states(experiment: Any, trial: int) -> None:

@@ -18,6 +18,17 @@ class RunError(Exception):
     """A run cannot go on for a reason the user can fix (e.g. a hierarchy that offers no
     child in a state it meets); the CLI prints it without a traceback."""
 
+    #: the command's exit status
+    exit_code = 1
+
+
+class PluginFault(RunError):
+    """A plugin broke its contract during a run (a planner raised, or chose an action that
+    was not offered): named with the plugin, subtask, state and trial; exit 2, as for a bad
+    input, since the plugin is the user's to fix."""
+
+    exit_code = 2
+
 
 @dataclass(frozen=True)
 class Problem:

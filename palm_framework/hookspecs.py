@@ -11,7 +11,10 @@ group ``palm_framework``) implements any of them with :data:`hookimpl`::
 
 A planner class is built as ``Cls(settings, rng)``, a learner as ``Cls(settings, context)``,
 a domain as ``Cls()``; each declares its pydantic settings (``Settings``, or ``Options`` for a
-domain) as a class attribute.  A hierarchy registered by name is a path to its JSON file.
+domain) as a class attribute.  An agent kind is built as ``Cls.build(settings, context)``
+and declares ``Settings`` (its experiment entry), ``uses_hierarchy`` and ``keeps_models``
+(:class:`palm_framework.protocols.AgentKind`).  A hierarchy registered by name is a path to
+its JSON file.
 """
 
 from __future__ import annotations
@@ -47,3 +50,8 @@ def register_learners(register: Register) -> None:
 @hookspec
 def register_hierarchies(register: Register) -> None:
     """Call ``register(name, path)`` for each hierarchy file the plugin ships."""
+
+
+@hookspec
+def register_agents(register: Register) -> None:
+    """Call ``register(name, AgentKindClass)`` for each agent kind the plugin provides."""

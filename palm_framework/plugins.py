@@ -1,9 +1,9 @@
-"""Finding, loading and checking plugins: domains, planners, learners and hierarchies.
+"""Finding, loading and checking plugins: domains, planners, learners, hierarchies, agents.
 
 Plugins are found through the entry-point group ``palm_framework`` (the built-ins too, so the
 core never imports one by name).  Each entry point names a module or object carrying
 :data:`~palm_framework.hookspecs.hookimpl` functions; :func:`load_plugins` registers it with a
-pluggy :class:`~pluggy.PluginManager` and calls its four ``register_*`` hooks.
+pluggy :class:`~pluggy.PluginManager` and calls its five ``register_*`` hooks.
 
 Loading is defensive because a plugin is someone else's code: one broken plugin must not break
 the command line.  Every failure (an import error, a hook that raises, a name already taken, a
@@ -20,6 +20,7 @@ from __future__ import annotations
 import contextlib
 import functools
 import inspect
+import json
 import os
 import types
 from collections.abc import Callable, Collection, Iterable, Mapping, Sequence
@@ -27,20 +28,25 @@ from dataclasses import dataclass, field
 from importlib import metadata
 from importlib.resources.abc import Traversable
 from pathlib import Path
-from typing import Any, Literal
+from typing import Any, Literal, Protocol
 
+import numpy as np
 import pluggy
 from pydantic import BaseModel, ValidationError
 
 from palm_framework import hookspecs
 from palm_framework.plugin_api import api_problem
+from palm_framework.protocols import AgentKind, Domain, LearnerContext, ModelLearner, Planner
 from palm_framework.util.suggest import likeliest
 
 __all__ = [
     "ENTRY_POINT_GROUP",
     "ENV_VAR",
     "KINDS",
+    "DomainFactory",
     "Kind",
+    "LearnerFactory",
+    "PlannerFactory",
     "PluginInfo",
     "PluginLoadError",
     "PluginProblem",
@@ -52,6 +58,7 @@ __all__ = [
     "load_plugins",
     "make_plugin_manager",
     "settings_model",
+    "strict_validate",
     "validate_settings",
 ]
 
@@ -61,8 +68,36 @@ ENV_VAR = "PALM_PLUGINS"
 #: plugin can shadow a built-in name.
 OWN_DISTRIBUTION = "palm-framework"
 
-Kind = Literal["domain", "planner", "learner", "hierarchy"]
-KINDS: tuple[Kind, ...] = ("domain", "planner", "learner", "hierarchy")
+Kind = Literal["domain", "planner", "learner", "hierarchy", "agent"]
+KINDS: tuple[Kind, ...] = ("domain", "planner", "learner", "hierarchy", "agent")
+
+
+class PlannerFactory(Protocol):
+    """What the registry gives for a planner: usually its class, ``Cls(settings, rng)``.
+
+    ``settings`` is an instance of ``Settings`` (each planner takes its own model, so the
+    parameter is typed loosely here)."""
+
+    Settings: type[BaseModel]
+
+    def __call__(self, settings: Any, rng: np.random.Generator) -> Planner: ...
+
+
+class LearnerFactory(Protocol):
+    """What the registry gives for a learner: usually its class, ``Cls(settings, context)``."""
+
+    Settings: type[BaseModel]
+
+    def __call__(self, settings: Any, context: LearnerContext) -> ModelLearner: ...
+
+
+class DomainFactory(Protocol):
+    """What the registry gives for a domain: usually its class, ``Cls()`` (its task options
+    are ``Options``, given to ``sample_task``)."""
+
+    Options: type[BaseModel]
+
+    def __call__(self) -> Domain: ...
 
 #: kind -> the hook that registers it
 _HOOKS: dict[Kind, str] = {
@@ -70,12 +105,14 @@ _HOOKS: dict[Kind, str] = {
     "planner": "register_planners",
     "learner": "register_learners",
     "hierarchy": "register_hierarchies",
+    "agent": "register_agents",
 }
 #: kind -> the class attribute holding its pydantic settings model
 _SETTINGS_ATTR: dict[Kind, str] = {
     "domain": "Options",
     "planner": "Settings",
     "learner": "Settings",
+    "agent": "Settings",
 }
 
 BUILT_IN = "(built in)"
@@ -166,6 +203,7 @@ class PluginRegistry:
     planners: dict[str, Registered] = field(default_factory=dict)
     learners: dict[str, Registered] = field(default_factory=dict)
     hierarchies: dict[str, Registered] = field(default_factory=dict)
+    agents: dict[str, Registered] = field(default_factory=dict)
     problems: list[PluginProblem] = field(default_factory=list)
     #: every plugin tried, in load order (failed ones with ``loaded=False``)
     plugins: dict[str, PluginInfo] = field(default_factory=dict)
@@ -178,6 +216,7 @@ class PluginRegistry:
             "planner": self.planners,
             "learner": self.learners,
             "hierarchy": self.hierarchies,
+            "agent": self.agents,
         }[kind]
 
     def get(self, kind: Kind, name: str) -> Registered:
@@ -188,7 +227,7 @@ class PluginRegistry:
         except KeyError:
             raise UnknownPluginError(kind, name, table) from None
 
-    def domain(self, name: str) -> Any:
+    def domain(self, name: str) -> DomainFactory:
         """The domain class registered as ``name``; ``gym:<id>``, unless registered, is the
         Gymnasium environment ``<id>`` (:mod:`palm_framework.gym`; a LookupError without it)."""
         if name.startswith("gym:") and name not in self.domains:
@@ -197,13 +236,18 @@ class PluginRegistry:
             return domain_class(name[len("gym:") :])
         return self.get("domain", name).obj
 
-    def planner(self, name: str) -> Any:
+    def planner(self, name: str) -> PlannerFactory:
         """The planner class (factory ``Cls(settings, rng)``) registered as ``name``."""
         return self.get("planner", name).obj
 
-    def learner(self, name: str) -> Any:
+    def learner(self, name: str) -> LearnerFactory:
         """The learner class (factory ``Cls(settings, context)``) registered as ``name``."""
         return self.get("learner", name).obj
+
+    def agent(self, name: str) -> AgentKind:
+        """The agent kind (:class:`~palm_framework.protocols.AgentKind`) registered as
+        ``name``."""
+        return self.get("agent", name).obj
 
     def hierarchy(self, name: str) -> Path | Traversable:
         """The path of the hierarchy file registered as ``name``."""
@@ -242,6 +286,17 @@ def settings_model(obj: Any, kind: Kind | None = None) -> type[BaseModel]:
     raise TypeError(f"{label} has no {wanted} attribute that is a pydantic BaseModel subclass")
 
 
+def strict_validate(model: type[BaseModel], data: Any) -> BaseModel:
+    """``data`` (parsed JSON) checked against ``model`` strictly: no type is coerced, so the
+    string ``"1e-6"`` is no number and ``1.5`` no integer.  Validated as JSON, so a list
+    still makes a tuple and a string an enum, as in the file; raises ValidationError."""
+    try:
+        text = json.dumps(data, allow_nan=True)
+    except (TypeError, ValueError):  # not plain JSON (built in Python): strict as it is
+        return model.model_validate(data, strict=True)
+    return model.model_validate_json(text, strict=True)
+
+
 def validate_settings(
     obj: Any,
     params: Mapping[str, Any] | None = None,
@@ -265,7 +320,7 @@ def validate_settings(
                 model.__name__,
                 [{"type": "extra_forbidden", "loc": (key,), "input": data[key]} for key in unknown],
             )
-    return model.model_validate(data)
+    return strict_validate(model, data)
 
 
 def _accepted_keys(model: type[BaseModel]) -> set[str] | None:
@@ -516,6 +571,8 @@ def _check(kind: Kind, name: str, obj: Any) -> Any:
     """Validate one registration; return what to store (hierarchy paths made absolute)."""
     if kind == "hierarchy":
         return _check_hierarchy(name, obj)
+    if kind == "agent":
+        return _check_agent(name, obj)
     attr = _SETTINGS_ATTR[kind]
     model = getattr(obj, attr, None)
     if not (isinstance(model, type) and issubclass(model, BaseModel)):
@@ -523,6 +580,40 @@ def _check(kind: Kind, name: str, obj: Any) -> Any:
         got = "missing" if model is None else f"a {type(model).__name__}"
         raise _Rejected(
             f"{kind} {name!r}: {label}.{attr} must be a pydantic BaseModel subclass ({got})"
+        )
+    return obj
+
+
+def _check_agent(name: str, obj: Any) -> Any:
+    """An agent kind must declare what the core asks of it (:class:`AgentKind`)."""
+    from palm_framework.agent.spec import AgentSpec, HierarchyAgentSpec, ModelAgentSpec
+
+    label = getattr(obj, "__qualname__", None) or type(obj).__qualname__
+    settings = getattr(obj, "Settings", None)
+    if not (isinstance(settings, type) and issubclass(settings, AgentSpec)):
+        raise _Rejected(
+            f"agent {name!r}: {label}.Settings must be a subclass of "
+            "palm_framework.agent.spec.AgentSpec (the fields of its experiment entry)"
+        )
+    for flag in ("uses_hierarchy", "keeps_models"):
+        if not isinstance(getattr(obj, flag, None), bool):
+            raise _Rejected(f"agent {name!r}: {label}.{flag} must be True or False")
+    if not callable(getattr(obj, "build", None)):
+        raise _Rejected(
+            f"agent {name!r}: {label}.build(settings, context) is missing: it makes the agent"
+        )
+    needs = (
+        ModelAgentSpec if obj.keeps_models else HierarchyAgentSpec if obj.uses_hierarchy else None
+    )
+    if needs is not None and not issubclass(settings, needs):
+        raise _Rejected(
+            f"agent {name!r}: {label}.Settings must extend palm_framework.agent.spec."
+            f"{needs.__name__}, as its kind "
+            + ("keeps subtask models" if obj.keeps_models else "uses a hierarchy")
+        )
+    if not obj.uses_hierarchy and issubclass(settings, HierarchyAgentSpec):
+        raise _Rejected(
+            f"agent {name!r}: {label}.uses_hierarchy is False, but its Settings have a hierarchy"
         )
     return obj
 
@@ -634,14 +725,46 @@ def _describe_record(record: Registered) -> list[str]:
     except Exception as exc:
         return [header, f"    (settings unavailable: {_describe_exception(exc)})"]
     attr = _SETTINGS_ATTR[record.kind]
+    if record.kind == "agent":
+        return _describe_agent(header, record.obj, model)
     if not fields:
         return [f"{header}  ({attr}: no fields)"]
     lines = [f"{header}  ({attr}: {model.__name__})"]
+    lines += _field_lines(fields)
+    return lines
+
+
+def _field_lines(fields: Mapping[str, Any], prefix: str = "") -> list[str]:
+    lines = []
     for field_name, info in fields.items():
-        line = f"    {field_name}: {_type_name(info.annotation)} = {_default_text(info)}"
+        line = f"    {prefix}{field_name}: {_type_name(info.annotation)} = {_default_text(info)}"
         if info.description:
             line += f"  -- {info.description}"
         lines.append(line)
+    return lines
+
+
+def _describe_agent(header: str, kind: Any, model: type[BaseModel]) -> list[str]:
+    """An agent kind: what it declares, and the fields of its entry beyond every kind's
+    (label, kind, step_cap, trials); a nested settings model (``params``) field by field."""
+    from palm_framework.agent.spec import AgentSpec
+
+    runs = (
+        "keeps subtask models"
+        if kind.keeps_models
+        else "hierarchy"
+        if kind.uses_hierarchy
+        else "flat"
+    )
+    lines = [f"{header}  (Settings: {model.__name__}; {runs})"]
+    for name, info in model.model_fields.items():
+        if name in AgentSpec.model_fields:
+            continue
+        inner = info.annotation
+        if isinstance(inner, type) and issubclass(inner, BaseModel) and name == "params":
+            lines += _field_lines(inner.model_fields, f"{name}.")
+        else:
+            lines += _field_lines({name: info})
     return lines
 
 

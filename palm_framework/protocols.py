@@ -80,8 +80,12 @@ class HelperSpec:
 class Task(Protocol):
     """One MDP of a domain.  Pure: stepping takes the state and a random generator.
 
-    Optional capabilities, which commands ask for by name and refuse cleanly without:
-    drawing a state as a picture (:class:`RendersRGB`).
+    This is what every task must have; a task with only these members is a simulator.
+    Optional capabilities, which the core asks for with ``isinstance`` and refuses cleanly
+    without: a failure test (:class:`HasFailure`), exact transitions
+    (:class:`HasTransitions`), a start distribution (:class:`HasStartDistribution`), a fresh
+    start per episode (:class:`SamplesStarts`), drawing a state as a picture
+    (:class:`RendersRGB`).
     """
 
     domain: str
@@ -103,10 +107,6 @@ class Task(Protocol):
         """Sample ``(next state, reward, terminal)``."""
         ...
 
-    def transitions(self, state: State, action: Action) -> Sequence[tuple[float, State, float]]:
-        """The exact distribution ``[(probability, next state, reward), ...]``."""
-        ...
-
     def is_terminal(self, state: State) -> bool: ...
 
     def render(self, state: State) -> str: ...
@@ -114,6 +114,64 @@ class Task(Protocol):
     def helper(self, name: str) -> Callable[..., Any]:
         """The helper ``name`` bound to this task, called as ``f(state, *args)``."""
         ...
+
+
+@runtime_checkable
+class HasFailure(Protocol):
+    """An optional capability of a :class:`Task`: some terminal states are failures.
+
+    Probed by :func:`reached_goal` (so by the episode loop, whose ``reached_goal`` column
+    it decides), by the demonstrations recorder and by Phase 1's goal labels.  A task
+    without it has no failures: every terminal state is its goal.
+    """
+
+    def is_failure(self, state: State) -> bool: ...
+
+
+@runtime_checkable
+class HasTransitions(Protocol):
+    """An optional capability of a :class:`Task`: its exact transition distribution.
+
+    A task without it is a simulator only (``step`` alone).  Probed by ``palm optimum``,
+    by given models (``given_models``, :mod:`palm_framework.transfer.given`), by Phase 1's
+    ``models: exact`` and by the report's optimum; each refuses a task without it by name.
+    """
+
+    def transitions(self, state: State, action: Action) -> Sequence[tuple[float, State, float]]:
+        """The exact distribution ``[(probability, next state, reward), ...]``."""
+        ...
+
+
+@runtime_checkable
+class HasStartDistribution(Protocol):
+    """An optional capability of a :class:`Task`: the distribution its episodes start from.
+
+    For exact analyses that weigh start states (an optimum over starts); a task without it
+    starts from ``initial_state()`` alone.
+    """
+
+    def start_distribution(self) -> Sequence[tuple[float, State]]:
+        """``[(probability, state), ...]``, probabilities summing to 1."""
+        ...
+
+
+@runtime_checkable
+class SamplesStarts(Protocol):
+    """An optional capability of a :class:`Task`: a fresh start state each episode.
+
+    Probed by the runner when an experiment asks for sampled starts; the draw comes from
+    the generator it is given, so it is reproducible under the experiment's seed.
+    """
+
+    def sample_start(self, rng: np.random.Generator) -> State: ...
+
+
+def reached_goal(task: Task, state: State) -> bool:
+    """Whether ``state`` is the task's own goal: terminal, and not a failure
+    (:class:`HasFailure`)."""
+    if not task.is_terminal(state):
+        return False
+    return not (isinstance(task, HasFailure) and task.is_failure(state))
 
 
 @runtime_checkable
@@ -303,6 +361,160 @@ class Planner(Protocol):
     Settings: ClassVar[type[BaseModel]]
 
     def plan(self, model: LearnedModel, state: int) -> int: ...
+
+
+@runtime_checkable
+class ExportsCounts(Protocol):
+    """An optional capability of a :class:`ModelLearner`: its counts as plain data.
+
+    Probed by :mod:`palm_framework.transfer.store` (saving models with ``--save-models``,
+    carrying pretrained models; loading them with ``load_models`` / ``--load-models``,
+    which refuse a learner without it by name).  The data's format is the
+    ``counts`` of a model file (``format``, ``m``, ``vmax``, ``pairs``).
+    """
+
+    def export_counts(self) -> dict[str, Any]: ...
+
+    def load_counts(self, counts: Mapping[str, Any]) -> None:
+        """Replace what was learned by ``counts``; ValueError if they do not fit."""
+        ...
+
+
+@runtime_checkable
+class RecordsChoices(Protocol):
+    """An optional capability of a :class:`Planner`: the child it last chose per state.
+
+    Probed by :func:`palm_framework.transfer.store.export_model`, which writes each state's
+    choice into a saved model file (so a loaded model breaks ties as the saved one did).
+    """
+
+    def choices(self, model: LearnedModel) -> Mapping[int, int]: ...
+
+
+@runtime_checkable
+class TakesPreferences(Protocol):
+    """An optional capability of a :class:`Planner`: start from saved choices.
+
+    Probed by :func:`palm_framework.transfer.store.install` with the choices a model file
+    recorded (:class:`RecordsChoices`), state id -> action id.
+    """
+
+    def prefer(self, model: LearnedModel, choices: Mapping[int, int]) -> None: ...
+
+
+# --------------------------------------------------------------------------- agents
+
+#: Called after every primitive step with (subtask stack, action, new state, reward).
+StepObserver = Callable[[list[str], Action, State, float], None]
+
+
+@dataclass
+class EpisodeResult:
+    """The outcome of one episode: one row of episodes.csv."""
+
+    steps: int
+    reward: float
+    seconds: float
+    plan_seconds: float
+    decisions: int
+    reached_goal: bool
+
+
+@dataclass
+class AgentContext:
+    """What an agent kind is built with for one trial (besides its checked settings)."""
+
+    task: Task
+    registry: Any
+    #: the agent's own stream; spawn children for its planners, learners, exploration
+    seed: np.random.SeedSequence
+    #: the checked hierarchy (its overrides applied) of a kind that ``uses_hierarchy``
+    hierarchy: Any = None
+    #: builds a given model (``given_models``) of a grounded subtask, for a kind that
+    #: ``keeps_models``: ``given(node, space, gamma, rewards) -> learner``; passed in by the
+    #: runner, so agents do not import the exact analysis
+    given: Callable[..., ModelLearner] | None = None
+
+
+@runtime_checkable
+class Agent(Protocol):
+    """One agent on one task; what it learned persists across its episodes.
+
+    Every agent must set ``task`` (the task it acts on), ``step_cap`` (its per-episode cap
+    on primitive steps) and ``on_step`` (a :data:`StepObserver` or None, which the episode
+    loop calls after each step), and implement :meth:`play`.  The one episode loop
+    (:func:`palm_framework.agent.episode.run_episode`) draws the start, calls ``play``
+    unless the start is terminal, and writes the :class:`EpisodeResult`; ``play`` takes
+    primitive steps only through the :class:`~palm_framework.agent.episode.Episode` it is
+    given, so steps, rewards, decisions and the cap are counted alike for every kind.
+
+    Optional capability: subtask models that can be saved, loaded, inspected
+    (:class:`HasSubtaskModels`).
+    """
+
+    task: Task
+    step_cap: int
+    on_step: StepObserver | None
+
+    def play(self, state: State, episode: Any) -> State:
+        """Act from the non-terminal ``state`` until the task ends or ``episode.capped``;
+        return the last state."""
+        ...
+
+
+@runtime_checkable
+class HasSubtaskModels(Protocol):
+    """An optional capability of an :class:`Agent`: one learned model per (shared)
+    subtask, as PALM keeps them.
+
+    Probed by the runner (``--save-models``, ``load_models``, ``pretrain``), by
+    :mod:`palm_framework.transfer.store` and by ``palm inspect``; a kind whose agents have
+    it says so with ``keeps_models = True`` (:class:`AgentKind`).
+    """
+
+    hierarchy: Any
+    models: dict[Any, Any]
+
+    def make_model(self, spec: Any, key: Any, label: str) -> Any:
+        """A fresh, empty model of lifted subtask ``spec`` (to load a saved one into)."""
+        ...
+
+
+@runtime_checkable
+class AgentKind(Protocol):
+    """What the core needs of an agent kind: the class a plugin registers with
+    ``register_agents``.  Checked when it is registered.
+
+    ``Settings`` is the pydantic model of the kind's whole entry in an experiment's
+    ``agents``: it extends :class:`~palm_framework.agent.spec.AgentSpec`, or
+    :class:`~palm_framework.agent.spec.HierarchyAgentSpec` when ``uses_hierarchy``, or
+    :class:`~palm_framework.agent.spec.ModelAgentSpec` when ``keeps_models`` (its agents
+    then have :class:`HasSubtaskModels`).  :meth:`build` makes an :class:`Agent` for one
+    trial.  Optional: ``check_settings(settings, hierarchy) -> settings``, a classmethod
+    completing or refusing settings against the hierarchy at load time (a ValueError
+    ``"params.gamma: message"`` names the field).
+    """
+
+    Settings: ClassVar[type[BaseModel]]
+    uses_hierarchy: ClassVar[bool]
+    keeps_models: ClassVar[bool]
+
+    @classmethod
+    def build(cls, settings: Any, context: AgentContext) -> Agent: ...
+
+
+@runtime_checkable
+class ChecksSettings(Protocol):
+    """An optional capability of an :class:`AgentKind`: its settings checked against the
+    agent's hierarchy when the experiment file is loaded (R-MAXQ fills its defaults from
+    the root's learner and refuses gamma 1).  Probed by
+    :mod:`palm_framework.experiments.config`."""
+
+    @classmethod
+    def check_settings(cls, settings: Any, hierarchy: Any) -> Any:
+        """The settings to run with; ValueError ``"params.gamma: message"`` (the field's
+        path in the entry, a colon, what is wrong) to refuse them."""
+        ...
 
 
 #: How plugins build planners and learners: ``Cls(settings, rng)`` and ``Cls(settings, ctx)``.

@@ -179,15 +179,15 @@ def test_a_crash_mid_run_keeps_the_finished_episodes(registry, tmp_path, monkeyp
     experiment = load_experiment("taxi-classic", registry, agents=["palm-et"])
     experiment.spec.trials, experiment.spec.episodes = 2, 10
     calls = {"n": 0}
-    original = PalmAgent.run_episode
+    original = PalmAgent.play
 
-    def failing(self, env_rng):
+    def failing(self, state, episode):
         calls["n"] += 1
         if calls["n"] == 14:
             raise RuntimeError("disk on fire")
-        return original(self, env_rng)
+        return original(self, state, episode)
 
-    monkeypatch.setattr(PalmAgent, "run_episode", failing)
+    monkeypatch.setattr(PalmAgent, "play", failing)
     with pytest.raises(RuntimeError, match="disk on fire"):
         run_experiment(experiment, registry, tmp_path)
     with (tmp_path / "episodes.csv").open(newline="") as handle:

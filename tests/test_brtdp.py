@@ -442,7 +442,7 @@ def test_registers_through_pluggy_and_the_plugin_loader() -> None:
 def planner_registry() -> PluginRegistry:
     """The built-ins by their entry points, and the search planners as direct plugins."""
     return load_plugins(
-        only=("taxi", "rmax", "value_iteration", "hierarchies"),
+        only=("taxi", "rmax", "value_iteration", "hierarchies", "palm"),
         extra=[("uct", uct_module), ("brtdp", brtdp_module)],
     )
 

@@ -243,7 +243,9 @@ def test_a_task_without_exact_transitions_is_refused_by_name() -> None:
         register("blind-taxi", _NoTransitions)
 
     plugin.register_domains = register_domains
-    registry = load_plugins(only=("taxi", "hierarchies", "rmax"), extra=[("blind", plugin)])
+    registry = load_plugins(
+        only=("taxi", "hierarchies", "rmax", "qlearning"), extra=[("blind", plugin)]
+    )
     data = {"name": "b", "domain": "blind-taxi", "agents": [{"label": "q", "kind": "qlearning"}]}
     experiment = check_experiment(data, "blind.json", registry)
     with pytest.raises(ProblemsError, match=r"blind-taxi.*no exact transitions.*--source optimal"):

@@ -27,7 +27,7 @@ from pathlib import Path
 import pytest
 
 from palm_framework.cli import main
-from palm_framework.experiments.config import ExperimentSpec, check_experiment
+from palm_framework.experiments.config import check_experiment, experiment_model
 from palm_framework.hierarchy.loader import check_hierarchy, read_json
 from palm_framework.hierarchy.schema import HierarchySpec
 from palm_framework.plugins import load_plugins
@@ -72,15 +72,14 @@ def test_example_is_valid(path: Path, registry) -> None:
         assert hierarchy.root in hierarchy.subtasks
 
 
-@pytest.mark.parametrize(
-    ("file", "model"),
-    [("hierarchy.schema.json", HierarchySpec), ("experiment.schema.json", ExperimentSpec)],
-)
-def test_published_schema_is_current(file: str, model) -> None:
+@pytest.mark.parametrize("file", ["hierarchy.schema.json", "experiment.schema.json"])
+def test_published_schema_is_current(file: str, registry) -> None:
     published = json.loads((DOCS / file).read_text(encoding="utf-8"))
     kind = file.split(".")[0]
+    # an experiment's agents: the built-in agent kinds' entries
+    model = HierarchySpec if kind == "hierarchy" else experiment_model(registry)
     assert published == model.model_json_schema(by_alias=True), (
-        f"docs/{file} is stale: run `palm schema {kind} > docs/{file}`"
+        f"docs/{file} is stale: run `PALM_PLUGINS={BUILT_INS} palm schema {kind} > docs/{file}`"
     )
 
 

@@ -46,7 +46,7 @@ EXPERT_GRAPH = ROOT / "docs" / "examples" / "taxi-expert.task-graph.json"
 
 @pytest.fixture(scope="module")
 def registry():
-    return load_plugins(only=["taxi", "cleanup", "hierarchies", "value_iteration", "rmax"])
+    return load_plugins(only=["taxi", "cleanup", "hierarchies", "value_iteration", "rmax", "palm"])
 
 
 @pytest.fixture(scope="module")

@@ -151,7 +151,7 @@ def test_a_failing_trial_in_a_worker_keeps_the_finished_ones(tmp_path) -> None:
 
 
 def test_workers_rebuild_the_registry_they_were_given() -> None:
-    registry = load_plugins(only=["taxi", "rmax", "value_iteration", "hierarchies"])
+    registry = load_plugins(only=["taxi", "rmax", "value_iteration", "hierarchies", "palm"])
     recipe = registry_recipe(registry)
     assert recipe is not None
     rebuilt = recipe.build()

@@ -31,7 +31,7 @@ from palm_framework.plugins import load_plugins
 from palm_framework.protocols import RendersRGB
 from palm_framework.state import Action
 
-BUILT_INS = "brtdp,e3,hierarchies,rmax,taxi,cleanup,uct,value_iteration"
+BUILT_INS = "brtdp,e3,hierarchies,rmax,taxi,cleanup,uct,value_iteration,palm,qlearning,rmaxq"
 ROOT = Path(__file__).resolve().parent.parent
 
 

@@ -31,7 +31,7 @@ from palm_framework.learners.rmax import RMax
 from palm_framework.plugins import ENV_VAR, PluginLoadError, describe, load_plugins
 
 #: the entry points of palm-framework's own plugins this file needs
-BUILT_INS = ("taxi", "value_iteration", "rmax", "hierarchies")
+BUILT_INS = ("taxi", "value_iteration", "rmax", "hierarchies", "palm")
 FRAMEWORK = f"palm-framework {metadata.version('palm-framework')}"
 ROOT = Path(__file__).resolve().parents[1]
 

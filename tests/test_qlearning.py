@@ -158,7 +158,7 @@ def test_runs_in_an_experiment_without_a_hierarchy_and_repeats_under_one_seed(
     data = experiment(params={"learning_rate": 0.1}, step_cap=400)
     exp = check_experiment(data, "test", registry)
     assert exp.agents[0].hierarchy is None
-    assert exp.agents[0].settings == QLearningSettings(learning_rate=0.1)
+    assert exp.agents[0].spec.params == QLearningSettings(learning_rate=0.1)
     first = read_rows(run_experiment(exp, registry, tmp_path / "a"))
     again = read_rows(
         run_experiment(check_experiment(data, "test", registry), registry, tmp_path / "b")
@@ -179,12 +179,23 @@ def test_runs_in_an_experiment_without_a_hierarchy_and_repeats_under_one_seed(
         ({"params": {"learning_rat": 0.1}}, "agents[0].params.learning_rat", "learning_rate"),
         ({"params": {"epsilon": 1.5}}, "agents[0].params.epsilon", "less than or equal to 1"),
         ({"params": {"gamma": "high"}}, "agents[0].params.gamma", "expected a number"),
-        ({"hierarchy": "taxi-expert"}, "agents[0].hierarchy", "reads no hierarchy"),
-        ({"wait_for_children": False}, "agents[0].wait_for_children", "palm agents only"),
+        ({"params": {"gamma": "0.9"}}, "agents[0].params.gamma", "expected a number"),
+        ({"params": {"epsilon": "1e-6"}}, "agents[0].params.epsilon", "expected a number"),
+        ({"step_cap": 10.0}, "agents[0].step_cap", "expected an integer"),
+        (
+            {"hierarchy": "taxi-expert"},
+            "agents[0].hierarchy",
+            "a field of the kinds palm, rmaxq, not of kind qlearning",
+        ),
+        (
+            {"wait_for_children": False},
+            "agents[0].wait_for_children",
+            "a field of kind palm, not of kind qlearning",
+        ),
         (
             {"overrides": {"defaults": {"gamma": 0.9}}},
             "agents[0].overrides",
-            "nothing to override",
+            "a field of the kinds palm, rmaxq, not of kind qlearning",
         ),
     ],
 )
@@ -201,12 +212,14 @@ def test_a_palm_agent_refuses_params_and_an_unknown_kind_names_the_known() -> No
     data = experiment()
     data["agents"] = [
         {"label": "p", "hierarchy": "taxi-expert", "params": {"m": 3}},
-        {"label": "s", "kind": "sarsa", "hierarchy": "taxi-expert"},
+        {"label": "s", "kind": "dqn", "hierarchy": "taxi-expert"},
         {"label": "e", "hierarchy": None},
     ]
     with pytest.raises(ProblemsError) as caught:
         check_experiment(data, "exp.json", registry)
     found = {p.path: p.message for p in caught.value.problems}
-    assert "baseline agent" in found["agents[0].params"]
-    assert found["agents[1].kind"] == "unknown agent kind 'sarsa'; known: palm, qlearning, rmaxq"
-    assert "missing required field 'hierarchy'" in found["agents[2]"]
+    assert "a field of the kinds qlearning, rmaxq, not of kind palm" in found["agents[0].params"]
+    assert found["agents[1].kind"].startswith("unknown agent kind 'dqn'; known: palm, ")
+    known = found["agents[1].kind"].partition("known: ")[2].split(", ")
+    assert {"palm", "qlearning", "rmaxq"} <= set(known)
+    assert "missing required field 'hierarchy'" in found["agents[2].hierarchy"]

@@ -121,7 +121,7 @@ def test_the_run_folders_experiment_json_reruns_the_baselines(registry, tmp_path
     ]
     assert strip[0] == strip[1]
     (_, qlearning) = check_experiment(written, "written", registry).agents
-    assert qlearning.hierarchy is None and qlearning.settings.epsilon == 0.2
+    assert qlearning.hierarchy is None and qlearning.spec.params.epsilon == 0.2
 
 
 def trained(registry, hierarchy: str, options: dict[str, Any], episodes: int) -> RMaxQAgent:
@@ -191,10 +191,14 @@ def test_settings_come_from_the_hierarchy_unless_given(registry) -> None:
     }
     data = experiment({"layout": "small"}, [tuned], 1, 1)
     (agent,) = check_experiment(data, "test", registry).agents
-    assert (agent.settings.m, agent.settings.gamma, agent.settings.refresh) == (3, 0.99, "doubling")
+    assert (agent.spec.params.m, agent.spec.params.gamma, agent.spec.params.refresh) == (
+        3,
+        0.99,
+        "doubling",
+    )
     data["agents"][0]["params"] = {"m": 7, "gamma": 0.9, "refresh": "never", "vmax": 1}
     (agent,) = check_experiment(data, "test", registry).agents
-    assert agent.settings == RMaxQSettings(m=7, gamma=0.9, refresh="never", vmax=1)
+    assert agent.spec.params == RMaxQSettings(m=7, gamma=0.9, refresh="never", vmax=1)
 
 
 @pytest.mark.parametrize(
@@ -209,8 +213,12 @@ def test_settings_come_from_the_hierarchy_unless_given(registry) -> None:
             "agents[0].params.gamma",
             "needs gamma < 1",
         ),
-        ({"hierarchy": None}, "agents[0]", "missing required field 'hierarchy'"),
-        ({"given_models": ["navigate"]}, "agents[0].given_models", "palm agents only"),
+        ({"hierarchy": None}, "agents[0].hierarchy", "missing required field 'hierarchy'"),
+        (
+            {"given_models": ["navigate"]},
+            "agents[0].given_models",
+            "a field of kind palm, not of kind rmaxq",
+        ),
     ],
 )
 def test_bad_settings_are_reported_with_their_place(registry, change, path, message) -> None:

@@ -334,8 +334,15 @@ def test_schema_of_experiment_files() -> None:
     schema = json.loads(done.stdout)
     assert schema["title"] == "ExperimentSpec"
     assert {"name", "domain", "agents"} <= set(schema["required"])
-    assert "AgentSpec" in schema["$defs"]
-    assert schema["properties"]["agents"]["items"] == {"$ref": "#/$defs/AgentSpec"}
+    # the agents: a union discriminated by kind, one entry shape per registered kind
+    items = schema["properties"]["agents"]["items"]
+    assert items["discriminator"]["propertyName"] == "kind"
+    mapping = items["discriminator"]["mapping"]
+    assert {"palm": "#/$defs/PalmSpec", "qlearning": "#/$defs/QLearningSpec"}.items() <= (
+        mapping.items()
+    )
+    assert "hierarchy" in schema["$defs"]["PalmSpec"]["required"]
+    assert "hierarchy" not in schema["$defs"]["QLearningSpec"]["properties"]
 
 
 def test_schema_kind_must_be_known() -> None:

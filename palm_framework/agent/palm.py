@@ -13,12 +13,15 @@ import time
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field
 from enum import Enum
-from typing import Any
+from typing import Any, ClassVar
 
 import numpy as np
+from pydantic import Field
 
 from palm_framework.abstract_space import AbstractSpace, Ending
-from palm_framework.analysis.optimal import reachable_states
+from palm_framework.agent.episode import BaseAgent, Episode
+from palm_framework.agent.faults import planner_fault
+from palm_framework.agent.spec import ModelAgentSpec
 from palm_framework.errors import RunError
 from palm_framework.hierarchy.grounding import (
     OBSERVATION_CACHE_SIZE,
@@ -29,9 +32,33 @@ from palm_framework.hierarchy.grounding import (
     model_label,
 )
 from palm_framework.hierarchy.loader import CheckedSubtask, Hierarchy
-from palm_framework.protocols import LearnerContext, ModelLearner, Planner, Task
-from palm_framework.state import Action, State
-from palm_framework.transfer.given import given_learner
+from palm_framework.hookspecs import Register, hookimpl
+from palm_framework.protocols import (
+    AgentContext,
+    EpisodeResult,
+    LearnerContext,
+    ModelLearner,
+    Planner,
+    StepObserver,
+    Task,
+)
+from palm_framework.state import State
+
+__all__ = [
+    "EpisodeResult",
+    "Exit",
+    "GivenFactory",
+    "PalmAgent",
+    "PalmSettings",
+    "PalmSpec",
+    "StepObserver",
+    "SubtaskModel",
+]
+
+#: Builds the given (exact) model of a grounded subtask: ``(node, space, gamma, rewards)``
+#: -> a learner that knows it.  The runner passes one in
+#: (:func:`palm_framework.transfer.given.given_factory`), so the agent imports no analysis.
+GivenFactory = Callable[[GroundedSubtask, AbstractSpace, float, Any], ModelLearner]
 
 
 class Exit(Enum):
@@ -42,8 +69,6 @@ class Exit(Enum):
     TASK_DONE = "task done"  # the task's own goal was reached inside a child
     CAPPED = "capped"  # the episode's step cap was reached
 
-
-StepObserver = Callable[[list[str], Action, State, float], None]
 
 _EXITS = {Ending.GOAL: Exit.GOAL, Ending.FAILURE: Exit.FAILURE}
 
@@ -71,18 +96,6 @@ class SubtaskModel:
 
 
 @dataclass
-class EpisodeResult:
-    """The outcome of one episode."""
-
-    steps: int
-    reward: float
-    seconds: float
-    plan_seconds: float
-    decisions: int
-    reached_goal: bool
-
-
-@dataclass
 class PalmSettings:
     """Switches of the agent itself (the planners and learners have their own)."""
 
@@ -95,8 +108,34 @@ class PalmSettings:
     observation_cache: int = OBSERVATION_CACHE_SIZE
 
 
-class PalmAgent:
-    """A PALM agent for one task: models persist across its episodes."""
+class PalmSpec(ModelAgentSpec):
+    """A PALM agent's entry in an experiment file (kind ``palm``, the default)."""
+
+    wait_for_children: bool = Field(
+        True, description="Ignore a parent's transition while its child is still learning."
+    )
+
+
+class PalmAgent(BaseAgent):
+    """A PALM agent for one task: models persist across its episodes.
+
+    Registered as the agent kind ``palm``; it keeps one model per (shared) subtask
+    (:class:`~palm_framework.protocols.HasSubtaskModels`).
+    """
+
+    Settings: ClassVar[type[PalmSpec]] = PalmSpec
+    uses_hierarchy: ClassVar[bool] = True
+    keeps_models: ClassVar[bool] = True
+
+    @classmethod
+    def build(cls, settings: PalmSpec, context: AgentContext) -> PalmAgent:
+        """The agent of one trial, from its checked entry."""
+        own = PalmSettings(
+            settings.wait_for_children, settings.step_cap, frozenset(settings.given_models)
+        )
+        return cls(
+            context.hierarchy, context.task, context.registry, context.seed, own, context.given
+        )
 
     def __init__(
         self,
@@ -105,24 +144,21 @@ class PalmAgent:
         registry: Any,
         seed: np.random.SeedSequence | int,
         settings: PalmSettings | None = None,
+        given: GivenFactory | None = None,
     ) -> None:
         self.hierarchy = hierarchy
         self.task = task
         self.registry = registry
         self.settings = settings or PalmSettings()
+        self._given = given
         self.grounder = Grounder(hierarchy, task, self.settings.observation_cache)
         self.models: dict[ModelKey, SubtaskModel] = {}
         self._seeds = (
             seed if isinstance(seed, np.random.SeedSequence) else (np.random.SeedSequence(seed))
         )
-        self._cap = self.settings.step_cap or task.step_cap
-        self._steps = 0
-        self._reward = 0.0
-        self._plan_seconds = 0.0
-        self._decisions = 0
-        self._env_rng: np.random.Generator | None = None
+        self.step_cap = self.settings.step_cap or task.step_cap
+        self._episode: Episode | None = None
         self._stack: list[str] = []
-        self._ground_states: list[State] | None = None
         #: called after every primitive step with (subtask stack, action, new state, reward)
         self.on_step: StepObserver | None = None
 
@@ -139,11 +175,12 @@ class PalmAgent:
     def _new_model(self, node: GroundedSubtask) -> SubtaskModel:
         model = self.make_model(node.spec, node.model_key, node.label)
         if node.name in self.settings.given_models:
-            if self._ground_states is None:
-                self._ground_states = reachable_states(self.task)
-            model.learner = given_learner(  # type: ignore[assignment]
-                node, self.task, self._ground_states, model.space, model.gamma, model.rewards
-            )
+            if self._given is None:
+                raise RunError(
+                    f"subtask {node.label}'s model is to be given, but this agent was built "
+                    "without a given-model factory"
+                )
+            model.learner = self._given(node, model.space, model.gamma, model.rewards)
         return model
 
     def make_model(self, spec: CheckedSubtask, key: ModelKey, label: str) -> SubtaskModel:
@@ -166,25 +203,12 @@ class PalmAgent:
 
     # episodes ---------------------------------------------------------------------------
 
-    def run_episode(self, env_rng: np.random.Generator) -> EpisodeResult:
-        """Run one episode from the task's start state to its goal or the step cap."""
-        self._steps, self._reward, self._plan_seconds, self._decisions = 0, 0.0, 0.0, 0
-        self._env_rng = env_rng
-        start = time.perf_counter()
-        state = self.task.initial_state()
-        if not self.task.is_terminal(state):
-            self._stack = [self.grounder.root.label]
-            state, *_ = self._run(self.grounder.root, state)
-        seconds = time.perf_counter() - start
-        failed = getattr(self.task, "is_failure", None)
-        return EpisodeResult(
-            self._steps,
-            self._reward,
-            seconds,
-            self._plan_seconds,
-            self._decisions,
-            self.task.is_terminal(state) and not (failed is not None and failed(state)),
-        )
+    def play(self, state: State, episode: Episode) -> State:
+        """Run the root subtask from ``state`` (one episode of the shared loop)."""
+        self._episode = episode
+        self._stack = [self.grounder.root.label]
+        state, *_ = self._run(self.grounder.root, state)
+        return state
 
     def _observe(
         self, node: GroundedSubtask, model: SubtaskModel, state: State
@@ -205,7 +229,8 @@ class PalmAgent:
         """Algorithm 1 for ``node`` from ``state``: returns (state, exit, k, all known)."""
         model = self.model_for(node)
         learner, planner, rewards = model.learner, model.planner, model.rewards
-        task = self.task
+        task, episode = self.task, self._episode
+        assert episode is not None
         wait = self.settings.wait_for_children
         total_k, all_known = 0, True
         sid, ending, offered = self._observe(node, model, state)
@@ -214,7 +239,7 @@ class PalmAgent:
                 return state, _EXITS[ending], total_k, all_known
             if task.is_terminal(state):
                 return state, Exit.TASK_DONE, total_k, all_known
-            if self._steps >= self._cap:
+            if episode.capped:
                 return state, Exit.CAPPED, total_k, all_known
             if not offered:
                 raise RunError(
@@ -223,16 +248,16 @@ class PalmAgent:
                     "children's 'when' conditions and its goal and failure"
                 )
             began = time.perf_counter()
-            aid = planner.plan(learner.model, sid)
-            self._plan_seconds += time.perf_counter() - began
-            self._decisions += 1
-            ref = offered[aid]
+            try:
+                aid = planner.plan(learner.model, sid)
+            except Exception as err:  # a plugin's planner: say which, where
+                raise planner_fault(node, state, f"raised {type(err).__name__}: {err}") from err
+            episode.decided(began)
+            ref = offered.get(aid)
+            if ref is None:
+                raise planner_fault(node, state, f"chose {aid!r}, which is not offered here")
             if ref.action is not None:
-                state, reward, _ = task.step(state, ref.action, self._env_rng)  # type: ignore[arg-type]
-                self._steps += 1
-                self._reward += reward
-                if self.on_step is not None:
-                    self.on_step(self._stack, ref.action, state, reward)
+                state, _, _ = episode.step(state, ref.action, self._stack)
                 exit_, k, child_known = None, 1, True
             else:
                 self._stack.append(ref.subtask.label)  # type: ignore[union-attr]
@@ -271,3 +296,9 @@ class PalmAgent:
 
 def labels(models: Iterable[SubtaskModel]) -> list[str]:
     return [model_label(m.key) for m in models]
+
+
+@hookimpl
+def register_agents(register: Register) -> None:
+    """PALM is an agent kind like any plugin's: ``kind: "palm"`` (the default)."""
+    register("palm", PalmAgent)

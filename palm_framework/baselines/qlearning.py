@@ -9,20 +9,26 @@ agent's seed.
 from __future__ import annotations
 
 import time
-from typing import Any
+from typing import Any, ClassVar
 
 import numpy as np
-from pydantic import BaseModel, ConfigDict, Field
+from pydantic import ConfigDict, Field
 
-from palm_framework.agent.palm import EpisodeResult, StepObserver
-from palm_framework.protocols import Task
+from palm_framework.agent.episode import BaseAgent, Episode
+from palm_framework.agent.spec import AgentSpec
+from palm_framework.hookspecs import Register, hookimpl
+from palm_framework.protocols import AgentContext, StepObserver, Task
 from palm_framework.state import Action, State
+from palm_framework.util.strict import StrictModel
+
+#: What Q-learning was doing at a step, for a step observer.
+_STACK = ["q-learning"]
 
 
-class QLearningSettings(BaseModel):
+class QLearningSettings(StrictModel):
     """The learning rate, exploration, initial values and discount of Q-learning."""
 
-    model_config = ConfigDict(extra="forbid")
+    model_config = ConfigDict(strict=True)
 
     learning_rate: float = Field(0.01, gt=0.0, le=1.0, description="Step size alpha.")
     epsilon: float = Field(
@@ -32,9 +38,38 @@ class QLearningSettings(BaseModel):
     gamma: float = Field(0.99, gt=0.0, le=1.0, description="Discount per step.")
 
 
-class QLearningAgent:
+class QLearningSpec(AgentSpec):
+    """A Q-learning agent's entry in an experiment file (kind ``qlearning``): no hierarchy;
+    its settings under ``params``."""
+
+    params: QLearningSettings = Field(
+        default_factory=QLearningSettings, description="Q-learning's settings."
+    )
+
+
+class QLearningAgent(BaseAgent):
     """Epsilon-greedy Q-learning over a task's ground states; the table persists across
-    episodes.  ``hierarchy`` and ``registry`` are accepted for a uniform constructor only."""
+    episodes.  ``hierarchy`` and ``registry`` are accepted for a uniform constructor only.
+
+    Registered as the agent kind ``qlearning``: flat, it reads no hierarchy and keeps no
+    subtask models.
+    """
+
+    Settings: ClassVar[type[QLearningSpec]] = QLearningSpec
+    uses_hierarchy: ClassVar[bool] = False
+    keeps_models: ClassVar[bool] = False
+
+    @classmethod
+    def build(cls, settings: QLearningSpec, context: AgentContext) -> QLearningAgent:
+        """The agent of one trial, from its checked entry."""
+        return cls(
+            None,
+            context.task,
+            context.registry,
+            context.seed,
+            settings.params,
+            step_cap=settings.step_cap,
+        )
 
     def __init__(
         self,
@@ -49,13 +84,11 @@ class QLearningAgent:
         self.task = task
         self.settings = settings or QLearningSettings()
         self.rng = np.random.default_rng(seed)
-        self._cap = step_cap or task.step_cap
+        self.step_cap = step_cap or task.step_cap
         self._q: dict[State, np.ndarray] = {}
         self._actions: dict[State, tuple[Action, ...]] = {}
         #: called after every step with (["q-learning"], action, new state, reward)
         self.on_step: StepObserver | None = None
-        #: no subtask models: what saving models would write (nothing)
-        self.models: dict[Any, Any] = {}
 
     def q_values(self, state: State) -> np.ndarray:
         """The current Q-values of ``state``'s actions, in ``task.actions(state)`` order."""
@@ -77,37 +110,27 @@ class QLearningAgent:
         best = np.flatnonzero(q == q.max())
         return int(best[0] if len(best) == 1 else best[rng.integers(len(best))])
 
-    def run_episode(self, env_rng: np.random.Generator) -> EpisodeResult:
-        """One episode from the start to the goal or the step cap, learning at every step."""
+    def play(self, state: State, episode: Episode) -> State:
+        """Act from ``state`` to the goal or the step cap, learning at every step."""
         task, s = self.task, self.settings
         alpha, gamma = s.learning_rate, s.gamma
-        start = time.perf_counter()
-        plan = 0.0
-        steps, total = 0, 0.0
-        state = task.initial_state()
-        while not task.is_terminal(state) and steps < self._cap:
+        while not task.is_terminal(state) and not episode.capped:
             began = time.perf_counter()
             q = self.q_values(state)
             if len(q) == 0:
                 break
             a = self._choose(q)
-            plan += time.perf_counter() - began
+            episode.decided(began)
             action = self._actions[state][a]
-            nxt, reward, terminal = task.step(state, action, env_rng)
-            steps += 1
-            total += reward
+            nxt, reward, terminal = episode.step(state, action, _STACK)
             after = None if terminal else self.q_values(nxt)
             ahead = float(after.max()) if after is not None and len(after) else 0.0
             q[a] += alpha * (reward + gamma * ahead - q[a])
-            if self.on_step is not None:
-                self.on_step(["q-learning"], action, nxt, reward)
             state = nxt
-        failed = getattr(task, "is_failure", None)
-        return EpisodeResult(
-            steps,
-            total,
-            time.perf_counter() - start,
-            plan,
-            steps,
-            task.is_terminal(state) and not (failed is not None and failed(state)),
-        )
+        return state
+
+
+@hookimpl
+def register_agents(register: Register) -> None:
+    """Flat Q-learning, the model-free baseline: ``kind: "qlearning"``."""
+    register("qlearning", QLearningAgent)

@@ -13,27 +13,30 @@ until it ends.
 from __future__ import annotations
 
 import time
-from typing import Any, Literal
+from typing import Any, ClassVar, Literal
 
 import numpy as np
-from pydantic import BaseModel, ConfigDict, Field
+from pydantic import ConfigDict, Field
 
-from palm_framework.agent.palm import EpisodeResult, StepObserver
+from palm_framework.agent.episode import BaseAgent, Episode
+from palm_framework.agent.spec import HierarchyAgentSpec
 from palm_framework.baselines.primitive_models import PrimitiveModels
 from palm_framework.baselines.rmaxq_solver import SubtaskSolver
 from palm_framework.errors import RunError
 from palm_framework.hierarchy.grounding import GroundedSubtask, Grounder
 from palm_framework.hierarchy.loader import Hierarchy
-from palm_framework.protocols import Task
+from palm_framework.hookspecs import Register, hookimpl
+from palm_framework.protocols import AgentContext, StepObserver, Task
 from palm_framework.state import Action, State
+from palm_framework.util.strict import StrictModel
 
 Refresh = Literal["never", "doubling", "always"]
 
 
-class RMaxQSettings(BaseModel):
+class RMaxQSettings(StrictModel):
     """R-MAXQ's settings; those left out come from the hierarchy (see ``resolved_settings``)."""
 
-    model_config = ConfigDict(extra="forbid")
+    model_config = ConfigDict(strict=True)
 
     m: int | None = Field(
         None,
@@ -132,9 +135,46 @@ class Solvers:
             solver.primitive_changed(state, action)
 
 
-class RMaxQAgent:
+class RMaxQSpec(HierarchyAgentSpec):
+    """An R-MAXQ agent's entry in an experiment file (kind ``rmaxq``): a hierarchy, and its
+    settings under ``params``."""
+
+    params: RMaxQSettings = Field(default_factory=RMaxQSettings, description="R-MAXQ's settings.")
+
+
+class RMaxQAgent(BaseAgent):
     """An R-MAXQ agent for one task: primitive models and subtask solutions persist across
-    its episodes.  ``registry`` is accepted for a uniform constructor only."""
+    its episodes.  ``registry`` is accepted for a uniform constructor only.
+
+    Registered as the agent kind ``rmaxq``: it runs a hierarchy, but keeps no PALM subtask
+    models (its models are the primitive actions', over ground states).
+    """
+
+    Settings: ClassVar[type[RMaxQSpec]] = RMaxQSpec
+    uses_hierarchy: ClassVar[bool] = True
+    keeps_models: ClassVar[bool] = False
+
+    @classmethod
+    def check_settings(cls, settings: RMaxQSpec, hierarchy: Hierarchy) -> RMaxQSpec:
+        """``settings`` with m, gamma and refresh filled in from the hierarchy's root;
+        ValueError ``"params.gamma: ..."`` when they cannot run."""
+        try:
+            params = resolved_settings(settings.params, hierarchy)
+        except ValueError as err:
+            raise ValueError(f"params.{err}") from None
+        return settings.model_copy(update={"params": params})
+
+    @classmethod
+    def build(cls, settings: RMaxQSpec, context: AgentContext) -> RMaxQAgent:
+        """The agent of one trial, from its checked entry."""
+        return cls(
+            context.hierarchy,
+            context.task,
+            context.registry,
+            context.seed,
+            settings.params,
+            step_cap=settings.step_cap,
+        )
 
     def __init__(
         self,
@@ -161,47 +201,28 @@ class RMaxQAgent:
             s.max_sweeps,
             np.random.default_rng(seed),
         )
-        self._cap = step_cap or task.step_cap
-        self._steps = 0
-        self._reward = 0.0
-        self._plan_seconds = 0.0
-        self._decisions = 0
-        self._env_rng: np.random.Generator | None = None
+        self.step_cap = step_cap or task.step_cap
+        self._episode: Episode | None = None
         self._stack: list[str] = []
         #: called after every primitive step with (subtask stack, action, new state, reward)
         self.on_step: StepObserver | None = None
-        #: no PALM subtask models: what saving models would write (nothing)
-        self.models: dict[Any, Any] = {}
 
-    def run_episode(self, env_rng: np.random.Generator) -> EpisodeResult:
-        """Run one episode from the task's start state to its goal or the step cap."""
-        self._steps, self._reward, self._plan_seconds, self._decisions = 0, 0.0, 0.0, 0
-        self._env_rng = env_rng
-        start = time.perf_counter()
-        state = self.task.initial_state()
-        if not self.task.is_terminal(state):
-            self._stack = [self.grounder.root.label]
-            state = self._run(self.grounder.root, state)
-        failed = getattr(self.task, "is_failure", None)
-        return EpisodeResult(
-            self._steps,
-            self._reward,
-            time.perf_counter() - start,
-            self._plan_seconds,
-            self._decisions,
-            self.task.is_terminal(state) and not (failed is not None and failed(state)),
-        )
+    def play(self, state: State, episode: Episode) -> State:
+        """Run the root subtask from ``state`` (one episode of the shared loop)."""
+        self._episode = episode
+        self._stack = [self.grounder.root.label]
+        return self._run(self.grounder.root, state)
 
     def _run(self, node: GroundedSubtask, state: State) -> State:
         """Execute ``node`` from ``state`` until it ends (or the task does, or the cap)."""
         solver = self.solvers.solver(node)
-        primitives, task = self.primitives, self.task
+        primitives, episode = self.primitives, self._episode
+        assert episode is not None
         sid = primitives.intern(state)
-        while solver.terminal_value(sid) is None and self._steps < self._cap:
+        while solver.terminal_value(sid) is None and not episode.capped:
             began = time.perf_counter()
             ref = solver.decide(sid)
-            self._plan_seconds += time.perf_counter() - began
-            self._decisions += 1
+            episode.decided(began)
             if ref is None:
                 raise RunError(
                     f"subtask {node.label} has no applicable child in a state where it is "
@@ -209,14 +230,10 @@ class RMaxQAgent:
                     "conditions and its goal and failure"
                 )
             if ref.action is not None:
-                state, reward, _ = task.step(state, ref.action, self._env_rng)  # type: ignore[arg-type]
-                self._steps += 1
-                self._reward += reward
+                state, reward, _ = episode.step(state, ref.action, self._stack)
                 nxt = primitives.intern(state)
                 primitives.update(sid, ref.action, nxt, reward)
                 sid = nxt
-                if self.on_step is not None:
-                    self.on_step(self._stack, ref.action, state, reward)
             else:
                 self._stack.append(ref.subtask.label)  # type: ignore[union-attr]
                 state = self._run(ref.subtask, state)  # type: ignore[arg-type]
@@ -229,3 +246,9 @@ class RMaxQAgent:
     def solve_counts(self) -> dict[str, int]:
         """How many times each grounded subtask was solved, by label."""
         return {s.node.label: s.solves for s in self.solvers.all}
+
+
+@hookimpl
+def register_agents(register: Register) -> None:
+    """R-MAXQ on the hierarchy, the model-based hierarchical baseline: ``kind: "rmaxq"``."""
+    register("rmaxq", RMaxQAgent)

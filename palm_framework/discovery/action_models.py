@@ -28,7 +28,7 @@ from palm_framework.discovery.variables import (
     ground_variables,
     lift,
 )
-from palm_framework.protocols import Task
+from palm_framework.protocols import HasTransitions, Task
 from palm_framework.state import Action, State
 
 #: Rewards are compared after rounding, so float noise is not taken for a dependence.
@@ -128,6 +128,8 @@ def exploration_samples(
 
 def exact_samples(task: Task, states: Sequence[State]) -> list[Sample]:
     """Every outcome of positive probability of every action in every given state."""
+    if not isinstance(task, HasTransitions):  # callers refuse such a task by name first
+        raise ValueError(f"the {task.domain} task has no exact transitions (HasTransitions)")
     out: list[Sample] = []
     for state in states:
         if task.is_terminal(state):

@@ -36,7 +36,7 @@ from palm_framework.discovery.recording import resample_task
 from palm_framework.discovery.task_graph import TaskGraph
 from palm_framework.discovery.variables import Vocabulary, changed, vocabulary_of
 from palm_framework.errors import Problem, ProblemsError
-from palm_framework.protocols import Domain, Task
+from palm_framework.protocols import Domain, HasTransitions, Task, reached_goal
 from palm_framework.state import State
 
 MODEL_SOURCES = ("explore", "demonstrations", "exact")
@@ -106,7 +106,7 @@ def learn_task_graph(
             ]
         )
     if settings.models == "exact" and not all(
-        callable(getattr(t, "transitions", None)) for t in tasks if t is not None
+        isinstance(t, HasTransitions) for t in tasks if t is not None
     ):
         raise ProblemsError(
             [
@@ -203,9 +203,8 @@ def _samples(
 
 
 def _is_goal(task: Task, state: State) -> bool:
-    """The task's own goal: terminal and not a failure (a task may declare ``is_failure``)."""
-    failed = getattr(task, "is_failure", None)
-    return task.is_terminal(state) and not (failed is not None and failed(state))
+    """The task's own goal: terminal and not a failure (:class:`HasFailure`)."""
+    return reached_goal(task, state)
 
 
 def _root_goal(

@@ -24,12 +24,13 @@ from typing import Any
 import numpy as np
 from pydantic import ValidationError
 
+from palm_framework.agent.episode import run_episode
 from palm_framework.analysis.optimal import GroundModel, flat_values
 from palm_framework.discovery.demos import Demonstration, write_demonstrations
 from palm_framework.errors import Problem, ProblemsError, RunError, problems_from_validation
 from palm_framework.experiments.config import Experiment, ResolvedAgent, load_experiment
 from palm_framework.experiments.runner import make_agent
-from palm_framework.protocols import Domain, Task
+from palm_framework.protocols import Domain, HasFailure, HasTransitions, Task, reached_goal
 from palm_framework.state import Action, State
 from palm_framework.util.ties import TIE_TOLERANCE
 
@@ -106,10 +107,9 @@ def record_optimal(
 def _solved(task: Task) -> tuple[GroundModel, np.ndarray]:
     """The task's reachable states and each one's fewest expected steps to the goal."""
     ground = GroundModel(task)
-    failed = getattr(task, "is_failure", None)
     goals = ground.terminal.copy()
-    if failed is not None:
-        goals &= ~np.array([bool(failed(s)) for s in ground.states], dtype=bool)
+    if isinstance(task, HasFailure):
+        goals &= ~np.array([bool(task.is_failure(s)) for s in ground.states], dtype=bool)
     return ground, flat_values(ground, goals)
 
 
@@ -161,8 +161,7 @@ def _slack(value: float) -> float:
 
 
 def _succeeded(task: Task, state: State) -> bool:
-    failed = getattr(task, "is_failure", None)
-    return bool(task.is_terminal(state)) and not (failed is not None and failed(state))
+    return bool(reached_goal(task, state))
 
 
 def _demonstration(
@@ -188,12 +187,14 @@ def _demonstration(
 
 
 def require_transitions(experiment: Experiment, task: Task, why: str) -> None:
-    """ProblemsError unless ``task`` offers its exact transitions (``task.transitions``)."""
+    """ProblemsError unless ``task`` offers its exact transitions (:class:`HasTransitions`)."""
     start = task.initial_state()
+    ok = False
     try:
-        offered = task.actions(start)
-        found = task.transitions(start, offered[0]) if offered else [(1.0, start, 0.0)]
-        ok = sum(p for p, _, _ in found) > 0.0
+        if isinstance(task, HasTransitions):  # declared; and not a stub that raises
+            offered = task.actions(start)
+            found = task.transitions(start, offered[0]) if offered else [(1.0, start, 0.0)]
+            ok = sum(p for p, _, _ in found) > 0.0
     except (NotImplementedError, AttributeError, TypeError):
         ok = False
     if not ok:
@@ -249,12 +250,12 @@ def record_agent(
             task = StartAt(task, ground.states[_start(ground, values, starts, rng)])
         learner, env_rng = make_agent(seeded, agent, task, i, registry)
         for _ in range(train):
-            learner.run_episode(env_rng)
+            run_episode(learner, env_rng)
         states: list[State] = [task.initial_state()]
         actions: list[Action] = []
         rewards: list[float] = []
         learner.on_step = _recorder(states, actions, rewards)
-        result = learner.run_episode(env_rng)
+        result = run_episode(learner, env_rng)
         out.append(
             _demonstration(experiment, task, states, actions, rewards, result.reached_goal, ts)
         )
@@ -275,13 +276,20 @@ def _recorder(
 
 
 def agent_to_record(experiment: Experiment, label: str | None) -> ResolvedAgent:
-    """The agent labelled ``label``, or the first PALM agent."""
+    """The agent labelled ``label``, or the first that keeps subtask models (PALM's sort)."""
     agents = experiment.agents
     if label is None:
-        palm = [a for a in agents if a.spec.kind == "palm"]
+        palm = [a for a in agents if a.kind.keeps_models]
         if not palm:
             raise ProblemsError(
-                [Problem(experiment.source, "agents", "no palm agent; name one with --agent")]
+                [
+                    Problem(
+                        experiment.source,
+                        "agents",
+                        "no agent of a kind that keeps subtask models (palm); name one with "
+                        "--agent",
+                    )
+                ]
             )
         return palm[0]
     for agent in agents:

@@ -1,27 +1,44 @@
 """Experiment files: which task, which agents, how many trials and episodes, which seed.
 
 An experiment file is JSON described by :class:`ExperimentSpec` (``palm schema experiment``
-publishes it).  Loading it resolves every agent's hierarchy with that agent's overrides and
-validates the domain options, so a run never starts on a bad file.
+publishes it, with every registered agent kind: :func:`experiment_model`).  Its ``agents``
+are a union discriminated by ``kind``: each entry is checked against the ``Settings`` of
+the agent kind it names (:class:`~palm_framework.protocols.AgentKind`, registered by a
+plugin), so a bad field is reported at its own JSON path.  Loading resolves the hierarchy
+of every kind that uses one, with that agent's overrides, and validates the domain
+options, so a run never starts on a bad file.
 """
 
 from __future__ import annotations
 
 import copy
-import re
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Annotated, Any
+from typing import Annotated, Any, Literal, Union
 
 from pydantic import (
     AfterValidator,
     BaseModel,
+    ConfigDict,
     Field,
     ValidationError,
+    create_model,
     model_validator,
 )
 
-from palm_framework.baselines import KINDS, SETTINGS, USES_HIERARCHY, resolved_settings
+from palm_framework.agent.spec import (
+    DEFAULT_KIND,
+    SAFE_NAME,
+    AgentEntry,
+    AgentSpec,
+    HierarchyAgentSpec,
+    LoadModels,
+    ModelAgentSpec,
+    Overrides,
+    Pretrain,
+    SubtaskOverride,
+)
+from palm_framework.agent.spec import safe_name as _safe_name
 from palm_framework.errors import Problem, ProblemsError, json_path, problems_from_validation
 from palm_framework.hierarchy.loader import (
     MAX_MAGNITUDE,
@@ -31,128 +48,46 @@ from palm_framework.hierarchy.loader import (
     read_json,
     resolve_hierarchy_path,
 )
-from palm_framework.hierarchy.schema import PluginChoice, PseudoRewardSpec
+from palm_framework.plugins import strict_validate
+from palm_framework.protocols import ChecksSettings, HasTransitions
 from palm_framework.transfer.signature import differences, subtask_signature
 from palm_framework.transfer.store import ModelRecord, check_records, read_model_folder
 from palm_framework.util.strict import StrictModel
+from palm_framework.util.suggest import likeliest
+
+__all__ = [
+    "SAFE_NAME",
+    "AgentSpec",
+    "Experiment",
+    "ExperimentSpec",
+    "LoadModels",
+    "Overrides",
+    "Pretrain",
+    "ResolvedAgent",
+    "SubtaskOverride",
+    "check_experiment",
+    "experiment_model",
+    "load_experiment",
+]
 
 PRESET_FOLDER = Path(__file__).resolve().parent / "presets"
 
 
-#: Agent labels and experiment names become folder and file names: a letter, digit or _
-#: first, then letters, digits and ``._+-``; never a path.
-SAFE_NAME = re.compile(r"[A-Za-z0-9_][A-Za-z0-9._+-]{0,99}")
-
-
-def _safe_name(value: str) -> str:
-    if not SAFE_NAME.fullmatch(value):
-        raise ValueError(
-            "must be 1 to 100 of the characters A-Z a-z 0-9 . _ + - (not starting with . + "
-            "or -): it names folders and files of the run"
-        )
-    return value
-
-
-class SubtaskOverride(StrictModel):
-    """Replaces a subtask's planner, learner, pseudo-rewards or discount for one agent."""
-
-    planner: PluginChoice | None = None
-    learner: PluginChoice | None = None
-    pseudo_rewards: PseudoRewardSpec | None = None
-    gamma: float | None = Field(None, gt=0.0, le=1.0)
-
-
-class Overrides(StrictModel):
-    """Changes an agent makes to its hierarchy file, without editing it."""
-
-    defaults: SubtaskOverride = Field(default_factory=SubtaskOverride)
-    subtasks: dict[str, SubtaskOverride] = Field(default_factory=dict)
-
-
-class LoadModels(StrictModel):
-    """Saved models to start from (see palm_framework.transfer.store for the format)."""
-
-    folder: str = Field(
-        description="A folder of *.model.json files; relative paths are read beside this file."
-    )
-    subtasks: list[str] | None = Field(
-        None, description="Load only the models of these subtasks (default: every one that fits)."
-    )
-
-
-class Pretrain(StrictModel):
-    """Learn on other tasks first, then carry some subtasks' models into each trial."""
-
-    hierarchy: str | None = Field(
-        None, description="The hierarchy trained on (default: the agent's own)."
-    )
-    domain: str | None = Field(
-        None, description="The domain of the training tasks (default: the experiment's)."
-    )
-    options: dict[str, Any] = Field(
-        default_factory=dict,
-        description="Domain options of the training tasks: merged over the experiment's "
-        "options, or on their own when 'domain' is given.",
-    )
-    tasks: int = Field(1, ge=1, description="How many training tasks, drawn one after another.")
-    episodes: int = Field(ge=1, description="Episodes on each training task.")
-    subtasks: list[str] = Field(
-        min_length=1, description="The subtasks whose learned models are carried over."
-    )
-
-
-class AgentSpec(StrictModel):
-    """One agent of an experiment: a label for the results and a hierarchy to run."""
-
-    label: Annotated[str, AfterValidator(_safe_name)] = Field(
-        description="Name of the agent in episodes.csv and the summary."
-    )
-    kind: str = Field(
-        "palm",
-        description="The kind of agent: 'palm' runs PALM Phase 3; the baselines are "
-        "'qlearning' (flat, no hierarchy) and 'rmaxq' (R-MAXQ on the hierarchy).",
-    )
-    hierarchy: str | None = Field(
-        None,
-        description="A hierarchy file, or a hierarchy registered by name (required for the "
-        "kinds palm and rmaxq; a qlearning agent reads none).",
-    )
-    params: dict[str, Any] = Field(
-        default_factory=dict,
-        description="Settings of a baseline agent (kind qlearning or rmaxq), checked when "
-        "the file is loaded; see docs/baselines.md.",
-    )
-    wait_for_children: bool = Field(
-        True, description="Ignore a parent's transition while its child is still learning."
-    )
-    step_cap: int | None = Field(None, ge=1, description="Per-episode step cap (task default).")
-    trials: int | None = Field(
-        None,
-        ge=1,
-        description="Run only this agent's first N trials (a slow baseline); default, and at "
-        "most: the experiment's trials.",
-    )
-    overrides: Overrides = Field(default_factory=Overrides)
-    given_models: list[str] = Field(
-        default_factory=list,
-        description="Subtasks whose models are computed from the task's exact transitions "
-        "instead of learned (every child must be a primitive).",
-    )
-    load_models: LoadModels | None = Field(None, description="Start from saved models.")
-    pretrain: Pretrain | None = Field(
-        None, description="Learn on other tasks first and carry models over."
-    )
-
-
 class ExperimentSpec(StrictModel):
     """A set of agents run on tasks of one domain, trial after trial."""
+
+    model_config = ConfigDict(strict=True)
 
     schema_: str | None = Field(None, alias="$schema")
     name: Annotated[str, AfterValidator(_safe_name)]
     description: str = ""
     domain: str = Field(description="Registered domain name, as listed by `palm plugins`.")
     options: dict[str, Any] = Field(default_factory=dict, description="The domain's options.")
-    agents: list[AgentSpec] = Field(min_length=1)
+    agents: list[AgentEntry] = Field(
+        min_length=1,
+        description="The agents; each entry's fields are those of its kind ('kind', default "
+        "'palm'), as `palm plugins` lists them.",
+    )
     trials: int = Field(20, ge=1)
     episodes: int = Field(300, ge=1)
     seed: int = Field(0, ge=0)
@@ -175,6 +110,39 @@ class ExperimentSpec(StrictModel):
         return self
 
 
+def kind_models(registry: Any) -> dict[str, type[BaseModel]]:
+    """Each registered agent kind's entry model, its ``kind`` narrowed to the kind's name."""
+    out: dict[str, type[BaseModel]] = {}
+    for name in sorted(registry.agents):
+        settings = registry.agent(name).Settings
+        default: Any = name if name == DEFAULT_KIND else ...
+        out[name] = create_model(
+            settings.__name__,
+            __base__=settings,
+            __doc__=settings.__doc__,
+            kind=(Literal[name], Field(default, description="The kind of agent.")),
+        )
+    return out
+
+
+def experiment_model(registry: Any) -> type[BaseModel]:
+    """:class:`ExperimentSpec` with ``agents`` the union, discriminated by ``kind``, of
+    every agent kind in ``registry``: the model whose JSON Schema ``palm schema
+    experiment`` prints (loading checks each entry against its kind in the same way)."""
+    models = tuple(kind_models(registry).values())
+    entry: Any = (
+        Annotated[Union[models], Field(discriminator="kind")]  # noqa: UP007
+        if len(models) > 1
+        else (models[0] if models else AgentEntry)
+    )
+    return create_model(
+        "ExperimentSpec",
+        __base__=ExperimentSpec,
+        __doc__=ExperimentSpec.__doc__,
+        agents=(list[entry], Field(min_length=1)),
+    )
+
+
 @dataclass
 class ResolvedPretrain:
     """Where an agent's pretraining happens: hierarchy, domain and its checked options."""
@@ -188,17 +156,19 @@ class ResolvedPretrain:
 
 @dataclass
 class ResolvedAgent:
-    """An agent ready to run: its spec, its checked hierarchy, and the models it starts with."""
+    """An agent ready to run: its checked entry, its kind, its checked hierarchy, and the
+    models it starts with."""
 
+    #: the entry, checked against its kind's ``Settings`` (and ``check_settings``)
     spec: AgentSpec
-    hierarchy: Hierarchy | None  # None only for a kind that reads none (qlearning)
+    #: the registered agent kind (:class:`~palm_framework.protocols.AgentKind`)
+    kind: Any
+    hierarchy: Hierarchy | None  # None only for a kind that reads none
     hierarchy_file: Path | None  # where the hierarchy was read from
     loaded: list[ModelRecord] = field(default_factory=list)
     #: what loading its models left out or warns of (printed as warnings by ``palm run``)
     load_notes: list[Problem] = field(default_factory=list)
     pretrain: ResolvedPretrain | None = None
-    #: a baseline's checked settings (from its params); None for a palm agent
-    settings: BaseModel | None = None
 
 
 @dataclass
@@ -256,7 +226,7 @@ def check_experiment(
     data: Any, file: str, registry: Any, agents: list[str] | None = None
 ) -> Experiment:
     try:
-        spec = ExperimentSpec.model_validate(data)
+        spec: ExperimentSpec = strict_validate(ExperimentSpec, data)  # type: ignore[assignment]
     except ValidationError as err:
         raise ProblemsError(
             problems_from_validation(err, file, data=data, model=ExperimentSpec)
@@ -272,7 +242,7 @@ def check_experiment(
         ) from None
     options = None
     try:
-        options = domain.Options.model_validate(spec.options)
+        options = strict_validate(domain.Options, spec.options)
         problems.extend(number_problems(spec.options, file, ["options"], MAX_MAGNITUDE))
     except ValidationError as err:
         problems.extend(
@@ -294,19 +264,16 @@ def check_experiment(
             )
         chosen = [(i, a) for i, a in chosen if a.label in agents]
     resolved = []
-    for index, agent in chosen:
+    for index, _ in chosen:
         try:
-            found = ResolvedAgent(
-                agent, *_agent_hierarchy(agent, index, file, registry, spec.domain)
-            )
-            if agent.kind == "palm":
-                _check_palm_only(agent, index, file)
+            found = _resolve_agent(data["agents"][index], index, file, registry, spec.domain)
+            if found.kind.keeps_models:
                 _resolve_transfers(found, index, file, registry, spec)
-            else:
-                found.settings = _baseline_settings(found, index, file)
             resolved.append(found)
         except ProblemsError as err:
             problems.extend(err.problems)
+    if options is not None and not problems:
+        problems.extend(_capability_problems(resolved, data, file, domain, options, spec))
     if problems:
         raise ProblemsError(problems)
     experiment = Experiment(spec, file, domain, options, resolved)  # type: ignore[arg-type]
@@ -318,49 +285,141 @@ def check_experiment(
     return experiment
 
 
-def _agent_hierarchy(
-    agent: AgentSpec, index: int, file: str, registry: Any, domain: str
-) -> tuple[Hierarchy | None, Path | None]:
-    """The agent's checked hierarchy (its overrides applied) and the file it came from;
-    ``(None, None)`` for a kind that reads no hierarchy."""
-    where = ["agents", index]
-    if agent.kind not in KINDS:
+#: Fields that older versions wrote out for every agent, at these values, whatever its
+#: kind: a run folder's experiment.json of then still loads (where its kind lacks them,
+#: they are dropped; at any other value they are refused as unknown).
+_WRITTEN_BY_DEFAULT: dict[str, Any] = {
+    "wait_for_children": True,
+    "given_models": [],
+    "params": {},
+    "overrides": {"defaults": {}, "subtasks": {}},
+}
+
+
+def _entry(raw: Any, model: type[BaseModel]) -> Any:
+    """The entry to validate: a field written as null is one left out, and what older
+    versions wrote by default is dropped where the kind has no such field."""
+    if not isinstance(raw, dict):
+        return raw
+    fields = {f.alias or n for n, f in model.model_fields.items()}
+    return {
+        key: value
+        for key, value in raw.items()
+        if value is not None
+        and not (key not in fields and _WRITTEN_BY_DEFAULT.get(key, object()) == value)
+    }
+
+
+def _resolve_agent(raw: Any, index: int, file: str, registry: Any, domain: str) -> ResolvedAgent:
+    """One entry of ``agents`` checked against its kind (the discriminated union), with
+    its hierarchy resolved if the kind uses one."""
+    where: list[object] = ["agents", index]
+    name = raw.get("kind", DEFAULT_KIND) if isinstance(raw, dict) else DEFAULT_KIND
+    if name not in registry.agents:
+        known = sorted(registry.agents)
+        guess = likeliest(str(name), known)
         raise ProblemsError(
             [
                 Problem(
                     file,
                     json_path([*where, "kind"]),
-                    f"unknown agent kind {agent.kind!r}; known: {', '.join(KINDS)}",
-                    agent.kind,
+                    f"unknown agent kind {name!r}; known: {', '.join(known) or '(none)'}"
+                    + (f"; did you mean {guess!r}?" if guess else ""),
+                    str(name),
                 )
             ]
         )
-    if not USES_HIERARCHY[agent.kind]:
-        if agent.hierarchy is None:
-            return None, None
-        raise ProblemsError(
-            [
-                Problem(
-                    file,
-                    json_path([*where, "hierarchy"]),
-                    f"an agent of kind {agent.kind} is flat and reads no hierarchy; "
-                    "remove 'hierarchy'",
-                    agent.hierarchy,
-                )
-            ]
+    kind = registry.agent(name)
+    model = kind.Settings
+    entry = _entry(raw, model)
+    try:
+        spec: Any = strict_validate(model, entry)
+    except ValidationError as err:
+        problems = problems_from_validation(err, file, where, data=entry, model=model)
+        raise ProblemsError([_foreign_field(p, name, entry, registry) for p in problems]) from None
+    problems = number_problems(entry, file, where, MAX_MAGNITUDE)
+    if problems:
+        raise ProblemsError(problems)
+    hierarchy, hierarchy_file = None, None
+    if kind.uses_hierarchy:
+        hierarchy, hierarchy_file = _agent_hierarchy(spec, index, file, registry, domain)
+        if isinstance(kind, ChecksSettings):
+            try:
+                spec = kind.check_settings(spec, hierarchy)
+            except ValueError as err:
+                path, _, message = str(err).partition(": ")
+                raise ProblemsError(
+                    [Problem(file, json_path([*where, *path.split(".")]), message)]
+                ) from None
+    return ResolvedAgent(spec, kind, hierarchy, hierarchy_file)
+
+
+def _foreign_field(problem: Problem, kind: str, entry: Any, registry: Any) -> Problem:
+    """An unknown field that other kinds have says so: "'hierarchy' is a field of the kinds
+    palm, rmaxq, not of kind qlearning"."""
+    if not problem.message.startswith("unknown field") or not isinstance(entry, dict):
+        return problem
+    key = problem.path.rpartition(".")[2]
+    if key not in entry:
+        return problem
+    owners = [
+        other
+        for other in sorted(registry.agents)
+        if other != kind and key in registry.agent(other).Settings.model_fields
+    ]
+    if not owners:
+        return problem
+    which = f"kind {owners[0]}" if len(owners) == 1 else f"the kinds {', '.join(owners)}"
+    own = ", ".join(registry.agent(kind).Settings.model_fields)
+    message = f"{key!r} is a field of {which}, not of kind {kind} (its fields: {own})"
+    return Problem(problem.file, problem.path, message, problem.text)
+
+
+def _capability_problems(
+    agents: list[ResolvedAgent],
+    data: Any,
+    file: str,
+    domain: Any,
+    options: BaseModel,
+    spec: ExperimentSpec,
+) -> list[Problem]:
+    """Given models need exact transitions: refused, by name, on a simulator-only task
+    (:class:`~palm_framework.protocols.HasTransitions`), judged on trial 0's task."""
+    wanting = [
+        (i, a)
+        for i, a in enumerate(agents)
+        if isinstance(a.spec, ModelAgentSpec) and a.spec.given_models
+    ]
+    if not wanting:
+        return []
+    import numpy as np
+
+    rng = np.random.default_rng(np.random.SeedSequence([spec.seed, 0]))
+    try:
+        task = domain.sample_task(options, rng)
+    except Exception:  # the run will say what is wrong with the task
+        return []
+    if isinstance(task, HasTransitions):
+        return []
+    labels = [a.label for a in spec.agents]
+    return [
+        Problem(
+            file,
+            json_path(["agents", labels.index(a.spec.label), "given_models"]),
+            f"a given model is computed from the task's exact transitions, and the "
+            f"{spec.domain} task has none (it lacks the HasTransitions capability: "
+            "transitions(state, action)); learn these subtasks' models instead",
+            ", ".join(a.spec.given_models),  # type: ignore[attr-defined]
         )
-    if agent.hierarchy is None:
-        raise ProblemsError(
-            [
-                Problem(
-                    file,
-                    json_path(where),
-                    f"missing required field 'hierarchy': an agent of kind {agent.kind} runs "
-                    "a hierarchy (a file or a registered name)",
-                    agent.label,
-                )
-            ]
-        )
+        for _, a in wanting
+    ]
+
+
+def _agent_hierarchy(
+    agent: HierarchyAgentSpec, index: int, file: str, registry: Any, domain: str
+) -> tuple[Hierarchy, Path]:
+    """The agent's checked hierarchy (its overrides applied) and the file it came from."""
+    where = ["agents", index]
     try:
         path = resolve_hierarchy_path(agent.hierarchy, registry)
     except LookupError as err:
@@ -375,7 +434,7 @@ def _agent_hierarchy(
         beside = Path(file).parent / path
         path = beside if beside.exists() else path
     data = read_json(path)
-    problems = []
+    problems: list[Problem] = []
     if isinstance(data, dict):
         data = apply_overrides(data, agent.overrides, problems, file, where)
         if data.get("domain") != domain:
@@ -397,82 +456,15 @@ def _agent_hierarchy(
     return check_hierarchy(data, label, registry), path.resolve()
 
 
-#: Agent fields that only PALM agents use, with their unused values.  Values, not whether a
-#: field was written: a run folder's experiment.json writes every field out.
-_PALM_ONLY: dict[str, tuple[Any, ...]] = {
-    "wait_for_children": (True,),
-    "given_models": ([],),
-    "load_models": (None,),
-    "pretrain": (None,),
-}
-
-
-def _check_palm_only(agent: AgentSpec, index: int, file: str) -> None:
-    """A palm agent's settings are in its hierarchy: ``params`` is for baselines."""
-    if agent.params:
-        raise ProblemsError(
-            [
-                Problem(
-                    file,
-                    json_path(["agents", index, "params"]),
-                    "'params' holds the settings of a baseline agent (kind qlearning or "
-                    "rmaxq); a palm agent's settings are in its hierarchy and 'overrides'",
-                    ", ".join(sorted(agent.params)),
-                )
-            ]
-        )
-
-
-def _baseline_settings(agent: ResolvedAgent, index: int, file: str) -> BaseModel:
-    """A baseline agent's settings from its ``params``; the PALM-only fields refused."""
-    spec = agent.spec
-    where: list[object] = ["agents", index]
-    problems = [
-        Problem(
-            file,
-            json_path([*where, name]),
-            f"'{name}' applies to palm agents only, not to kind {spec.kind}",
-            name,
-        )
-        for name, unused in _PALM_ONLY.items()
-        if getattr(spec, name) not in unused
-    ]
-    if not USES_HIERARCHY[spec.kind] and spec.overrides != Overrides():
-        problems.append(
-            Problem(
-                file,
-                json_path([*where, "overrides"]),
-                f"an agent of kind {spec.kind} reads no hierarchy, so it has nothing to override",
-                "overrides",
-            )
-        )
-    model = SETTINGS[spec.kind]
-    settings: BaseModel | None = None
-    try:
-        settings = model.model_validate(spec.params)
-    except ValidationError as err:
-        problems.extend(
-            problems_from_validation(err, file, [*where, "params"], data=spec.params, model=model)
-        )
-    if settings is not None and spec.kind == "rmaxq" and agent.hierarchy is not None:
-        try:
-            settings = resolved_settings(settings, agent.hierarchy)  # type: ignore[arg-type]
-        except ValueError as err:
-            name, _, message = str(err).partition(": ")
-            problems.append(Problem(file, json_path([*where, "params", name]), message))
-    if problems:
-        raise ProblemsError(problems)
-    return settings  # type: ignore[return-value]
-
-
 def _resolve_transfers(
     agent: ResolvedAgent, index: int, file: str, registry: Any, spec: ExperimentSpec
 ) -> None:
     """Check the agent's given, loaded and pretrained models against its hierarchy."""
     where: list[object] = ["agents", index]
-    hierarchy = agent.hierarchy
+    hierarchy, own = agent.hierarchy, agent.spec
+    assert hierarchy is not None and isinstance(own, ModelAgentSpec)  # keeps_models: checked
     problems: list[Problem] = []
-    for j, name in enumerate(agent.spec.given_models):
+    for j, name in enumerate(own.given_models):
         path = json_path([*where, "given_models", j])
         if name not in hierarchy.subtasks:
             problems.append(Problem(file, path, f"the hierarchy has no subtask {name!r}", name))
@@ -486,7 +478,7 @@ def _resolve_transfers(
                     name,
                 )
             )
-    load = agent.spec.load_models
+    load = own.load_models
     if load is not None:
         try:
             agent.loaded, agent.load_notes = load_model_records(
@@ -494,7 +486,7 @@ def _resolve_transfers(
             )
         except ProblemsError as err:
             problems.extend(err.problems)
-    if agent.spec.pretrain is not None:
+    if own.pretrain is not None:
         try:
             agent.pretrain = _resolve_pretrain(agent, where, file, registry, spec)
         except ProblemsError as err:
@@ -564,8 +556,8 @@ def attach_models(experiment: Experiment, load: LoadModels, file: str, where: st
     """Make every agent of ``experiment`` start from the saved models ``load`` names."""
     problems: list[Problem] = []
     for agent in experiment.agents:
-        if agent.spec.kind != "palm" or agent.hierarchy is None:
-            continue  # baselines keep no PALM models to start from
+        if not agent.kind.keeps_models or agent.hierarchy is None:
+            continue  # a kind without subtask models has none to start from
         try:
             agent.loaded, agent.load_notes = load_model_records(
                 load, agent.hierarchy, file, where, Path.cwd()
@@ -586,14 +578,16 @@ def _unique(problems: list[Problem]) -> list[Problem]:
 def _resolve_pretrain(
     agent: ResolvedAgent, where: list[object], file: str, registry: Any, spec: ExperimentSpec
 ) -> ResolvedPretrain:
-    pre = agent.spec.pretrain
-    assert pre is not None
+    own = agent.spec
+    assert isinstance(own, ModelAgentSpec) and own.pretrain is not None
+    assert agent.hierarchy is not None and agent.hierarchy_file is not None
+    pre = own.pretrain
     here = [*where, "pretrain"]
     domain_name = pre.domain or spec.domain
     if pre.hierarchy is None:
         hierarchy, hierarchy_file = agent.hierarchy, agent.hierarchy_file
     else:
-        plain = AgentSpec(label=agent.spec.label, hierarchy=pre.hierarchy)
+        plain = HierarchyAgentSpec(label=agent.spec.label, hierarchy=pre.hierarchy)
         try:
             hierarchy, hierarchy_file = _agent_hierarchy(plain, 0, file, registry, domain_name)
         except ProblemsError as err:
@@ -616,7 +610,7 @@ def _resolve_pretrain(
         ) from None
     raw = dict(pre.options) if pre.domain else {**spec.options, **pre.options}
     try:
-        options = domain.Options.model_validate(raw)
+        options = strict_validate(domain.Options, raw)
     except ValidationError as err:
         raise ProblemsError(
             problems_from_validation(err, file, [*here, "options"], data=raw, model=domain.Options)
@@ -646,7 +640,7 @@ def _resolve_pretrain(
     return ResolvedPretrain(pre, hierarchy, hierarchy_file, domain, options)
 
 
-def _has_overrides(agent: AgentSpec) -> bool:
+def _has_overrides(agent: HierarchyAgentSpec) -> bool:
     return agent.overrides.model_dump(exclude_unset=True, exclude_none=True) not in (
         {},
         {"defaults": {}},
@@ -667,7 +661,8 @@ def apply_overrides(
         data.setdefault("defaults", {})
         if isinstance(data["defaults"], dict):
             data["defaults"].update(changes)
-    subtasks = data.get("subtasks") if isinstance(data.get("subtasks"), dict) else {}
+    found = data.get("subtasks")
+    subtasks: dict[str, Any] = found if isinstance(found, dict) else {}
     for name, change in overrides.subtasks.items():
         if name not in subtasks or not isinstance(subtasks[name], dict):
             problems.append(

@@ -40,7 +40,7 @@ Row = dict[str, Any]
 #: How often (seconds) a worker reports the episodes of its running trial.
 REPORT_INTERVAL = 0.1
 _DIRECT = "a direct plugin"  # PluginInfo.source of plugins given to load_plugins(extra=...)
-_KINDS = ("domain", "planner", "learner", "hierarchy")
+_KINDS = ("domain", "planner", "learner", "hierarchy", "agent")
 
 
 def default_jobs() -> int:

@@ -29,9 +29,8 @@ from typing import Any
 
 import numpy as np
 
-from palm_framework.agent.palm import EpisodeResult, PalmAgent, PalmSettings
-from palm_framework.baselines import Agent, make_baseline
-from palm_framework.errors import RunError
+from palm_framework.agent.episode import run_episode
+from palm_framework.errors import PluginFault, RunError
 from palm_framework.experiments.config import (
     Experiment,
     ResolvedAgent,
@@ -44,7 +43,8 @@ from palm_framework.experiments.inputs import inputs_of, write_inputs
 from palm_framework.experiments.progress import Progress
 from palm_framework.experiments.resume import Finished
 from palm_framework.experiments.stats import MeanCI, mean_ci
-from palm_framework.protocols import Task
+from palm_framework.protocols import Agent, AgentContext, EpisodeResult, HasSubtaskModels, Task
+from palm_framework.transfer.given import given_factory
 from palm_framework.transfer.store import ModelRecord, export_model, install, task_problems
 from palm_framework.transfer.store import save_models as save
 
@@ -77,33 +77,35 @@ def trial_task(experiment: Experiment, trial: int) -> Task:
 def make_agent(
     experiment: Experiment, agent: ResolvedAgent, task: Task, trial: int, registry: Any
 ) -> tuple[Agent, np.random.Generator]:
-    """A fresh agent for one trial, and the generator its environment steps draw from."""
+    """A fresh agent for one trial, and the generator its environment steps draw from.
+
+    Every kind is built alike, by its registered class (settings checked at load time);
+    a kind that keeps subtask models then gets the models it starts from.
+    """
     key = _label_key(agent.spec.label)
     seed = experiment.spec.seed
     env_rng = np.random.default_rng(np.random.SeedSequence([seed, trial, 1, key]))
-    if agent.spec.kind != "palm":  # a baseline: same seeds, settings checked at load time
-        baseline = make_baseline(
-            agent.spec.kind,
-            agent.hierarchy,
-            task,
-            registry,
-            np.random.SeedSequence([seed, trial, 2, key]),
-            agent.settings,  # type: ignore[arg-type]
-            agent.spec.step_cap,
+    context = AgentContext(
+        task,
+        registry,
+        np.random.SeedSequence([seed, trial, 2, key]),
+        agent.hierarchy,
+        given_factory(task) if agent.kind.keeps_models else None,
+    )
+    built: Agent = agent.kind.build(agent.spec, context)
+    if not agent.kind.keeps_models:
+        return built, env_rng
+    if not isinstance(built, HasSubtaskModels) or agent.hierarchy is None:
+        raise PluginFault(
+            f"agent kind {agent.spec.kind!r} says it keeps subtask models (keeps_models), "
+            "but its agents lack models, make_model or hierarchy (HasSubtaskModels)"
         )
-        return baseline, env_rng
-    settings = PalmSettings(
-        agent.spec.wait_for_children, agent.spec.step_cap, frozenset(agent.spec.given_models)
-    )
-    palm = PalmAgent(
-        agent.hierarchy, task, registry, np.random.SeedSequence([seed, trial, 2, key]), settings
-    )
     strangers = task_problems(agent.loaded, agent.hierarchy, task)
     if strangers:
         raise RunError(f"trial {trial}: " + "; ".join(str(p) for p in strangers))
     for record in [*agent.loaded, *pretrained_models(experiment, agent, trial, registry)]:
-        install(palm, record)
-    return palm, env_rng
+        install(built, record)
+    return built, env_rng
 
 
 def pretrained_models(
@@ -119,26 +121,24 @@ def pretrained_models(
         return []
     key = _label_key(agent.spec.label)
     seed = experiment.spec.seed
-    settings = PalmSettings(agent.spec.wait_for_children, agent.spec.step_cap)
+    # the agent's own settings but its given models: a training task has its own
+    settings = agent.spec.model_copy(update={"given_models": []})
     carried: list[ModelRecord] = []
     for i in range(pre.spec.tasks):
         task_rng = np.random.default_rng(np.random.SeedSequence([seed, trial, 3, key, i]))
         task = pre.domain.sample_task(pre.options, task_rng)
-        learner = PalmAgent(
-            pre.hierarchy,
-            task,
-            registry,
-            np.random.SeedSequence([seed, trial, 4, key, i]),
-            settings,
+        context = AgentContext(
+            task, registry, np.random.SeedSequence([seed, trial, 4, key, i]), pre.hierarchy
         )
+        learner = agent.kind.build(settings, context)
         for record in carried:
             install(learner, record)
         env_rng = np.random.default_rng(np.random.SeedSequence([seed, trial, 5, key, i]))
         for _ in range(pre.spec.episodes):
-            learner.run_episode(env_rng)
+            run_episode(learner, env_rng)
         carried = []
         for model in learner.models.values():
-            if model.key[0] in pre.spec.subtasks:  # type: ignore[index]
+            if model.key[0] in pre.spec.subtasks:
                 # counts only: the planner's choices belong to the pretraining task
                 content = export_model(learner, model, choices=False)
                 if content is not None:
@@ -160,7 +160,12 @@ def run_trial(
     task = trial_task(experiment, trial)
     palm, env_rng = make_agent(experiment, agent, task, trial, registry)
     for episode in range(1, experiment.spec.episodes + 1):
-        result = palm.run_episode(env_rng)
+        try:
+            result = run_episode(palm, env_rng)
+        except PluginFault as fault:
+            raise PluginFault(
+                f"agent {agent.spec.label!r}, trial {trial}, episode {episode}: {fault}"
+            ) from None
         if progress is not None:
             progress(agent.spec.label, trial, episode, result)
         yield {
@@ -174,7 +179,7 @@ def run_trial(
             "decisions": result.decisions,
             "reached_goal": int(result.reached_goal),
         }
-    if save_models is not None:
+    if save_models is not None and isinstance(palm, HasSubtaskModels):
         # Written beside, then renamed: a kill leaves a trial's models whole or absent.
         final = model_folder(save_models, agent.spec.label, trial)
         partial = final.with_name(final.name + ".partial")

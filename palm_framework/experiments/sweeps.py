@@ -225,9 +225,16 @@ def apply_setting(
     resolved = agents[label]
     kinds = ("learner", "planner")
     if rest[0] in kinds or (rest[0] == "subtasks" and len(rest) == 4 and rest[2] in kinds):
-        if resolved.hierarchy is None or resolved.spec.kind != "palm":
+        if resolved.hierarchy is None or not resolved.kind.keeps_models:
             raise ProblemsError(
-                [Problem(file, where, f"agent {label!r} is not a palm agent with a hierarchy")]
+                [
+                    Problem(
+                        file,
+                        where,
+                        f"agent {label!r} is of kind {resolved.spec.kind}, which has no "
+                        "planners and learners of subtasks to set",
+                    )
+                ]
             )
         subtasks = list(resolved.hierarchy.subtasks)
         if rest[0] == "subtasks":

@@ -16,6 +16,7 @@ from typing import Any
 
 import numpy as np
 
+from palm_framework.agent.episode import run_episode
 from palm_framework.errors import Problem, ProblemsError
 from palm_framework.protocols import RendersRGB
 
@@ -87,7 +88,7 @@ def record_episode(
     previous = agent.on_step
     agent.on_step = observe
     try:
-        result = agent.run_episode(env_rng)
+        result = run_episode(agent, env_rng)
     finally:
         agent.on_step = previous
     return Recording(frames, result.steps, result.reward, result.reached_goal)
@@ -227,7 +228,7 @@ def play_to_file(
             [Problem("command line", "--out", "expected a .gif or .png file name", str(out))]
         )
     for _ in range(train):
-        agent.run_episode(env_rng)
+        run_episode(agent, env_rng)
     recording = record_episode(agent, task, env_rng, max_frames)
     save_frames(recording.frames, out)
     return f"{label}: {recording.summary} -> {out}"

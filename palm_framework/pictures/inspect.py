@@ -18,8 +18,10 @@ from typing import Any
 
 import numpy as np
 
+from palm_framework.agent.episode import run_episode
 from palm_framework.errors import Problem, ProblemsError
 from palm_framework.hierarchy.grounding import model_label
+from palm_framework.protocols import HasSubtaskModels
 
 _ARROWS = {"north": (0, 1), "south": (0, -1), "east": (1, 0), "west": (-1, 0)}
 
@@ -177,12 +179,11 @@ def _run_models(
         if agent is not None and resolved.spec.label != agent:
             continue
         palm, env_rng = make_agent(experiment, resolved, task, trial, registry)
-        models = getattr(palm, "models", None)
-        if not isinstance(models, dict):
+        if not isinstance(palm, HasSubtaskModels):
             out.append((f"{resolved.spec.label} (no subtask models: a baseline)", []))
             continue
         for _ in range(experiment.spec.episodes):
-            palm.run_episode(env_rng)
+            run_episode(palm, env_rng)
         out.append((f"{resolved.spec.label}, trial {trial}", list(palm.models.values())))
     return out
 

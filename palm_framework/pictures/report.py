@@ -26,6 +26,8 @@ from importlib import metadata
 from pathlib import Path
 from typing import Any
 
+from palm_framework.agent.episode import run_episode
+from palm_framework.agent.spec import DEFAULT_KIND
 from palm_framework.errors import Problem, ProblemsError
 from palm_framework.experiments.run_folder import RunFolder, experiment_json, read_run
 from palm_framework.experiments.summary import SummaryRow, run_summary
@@ -151,7 +153,7 @@ def record_settled_episodes(
             continue
         palm, env_rng = make_agent(experiment, agent, task, 0, registry)
         for _ in range(experiment.spec.episodes):
-            palm.run_episode(env_rng)
+            run_episode(palm, env_rng)
         recording = record_episode(palm, task, env_rng, EPISODE_FRAMES)
         path = episode_file(folder, agent.spec.label)
         path.parent.mkdir(parents=True, exist_ok=True)
@@ -192,7 +194,7 @@ def optimum_of(run: RunFolder, registry: Any, make: bool) -> dict[str, Any] | No
     from palm_framework.analysis.optimal import GroundModel, flat_optimum, recursive_optimum
     from palm_framework.experiments.config import load_experiment
     from palm_framework.experiments.runner import trial_task
-    from palm_framework.protocols import EstimatesStates
+    from palm_framework.protocols import EstimatesStates, HasTransitions
 
     began = time.perf_counter()
     try:
@@ -208,12 +210,14 @@ def optimum_of(run: RunFolder, registry: Any, make: bool) -> dict[str, Any] | No
                 "note": f"not computed: up to {estimate:,.0f} ground states, over the "
                 f"report's limit of {OPTIMUM_STATE_LIMIT:,}"
             }
+        elif not isinstance(task := trial_task(experiment, 0), HasTransitions):
+            result = {"note": "not computed: the task has no exact transitions (HasTransitions)"}
         else:
-            task = trial_task(experiment, 0)
             ground = GroundModel(task)
             result = {"task": repr(task), "flat": flat_optimum(task, ground), "agents": {}}
             for agent in experiment.agents:
-                if agent.hierarchy is not None and agent.spec.kind == "palm":
+                # the optimum under the hierarchy's abstractions: for kinds of PALM's sort
+                if agent.hierarchy is not None and agent.kind.keeps_models:
                     steps = recursive_optimum(agent.hierarchy, task, ground)
                     result["agents"][agent.spec.label] = steps
     except ProblemsError:
@@ -268,7 +272,7 @@ def _experiment_html(page: RunPage) -> str:
         ("folder", page.run.folder),
     ]
     agents = "".join(
-        f"<tr><td>{_e(a.get('label'))}</td><td>{_e(a.get('kind', 'palm'))}</td>"
+        f"<tr><td>{_e(a.get('label'))}</td><td>{_e(a.get('kind', DEFAULT_KIND))}</td>"
         f"<td>{_e(Path(str(a.get('hierarchy', ''))).stem)}</td></tr>"
         for a in spec.get("agents", [])
         if isinstance(a, dict)

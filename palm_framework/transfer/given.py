@@ -18,7 +18,7 @@ from pydantic import BaseModel
 
 from palm_framework.abstract_space import AbstractSpace, Ending
 from palm_framework.errors import RunError
-from palm_framework.protocols import IMAGINED, Outcome, PseudoRewards, Task
+from palm_framework.protocols import IMAGINED, HasTransitions, Outcome, PseudoRewards, Task
 from palm_framework.state import State
 
 
@@ -84,6 +84,28 @@ class GivenLearner:
         return (state, action) in self._model._table
 
 
+def given_factory(task: Task) -> Any:
+    """What the runner hands an agent to build given models on ``task``
+    (:data:`palm_framework.agent.palm.GivenFactory`): the task's reachable states are
+    enumerated once, when the first given model is built.  RunError if the task has no
+    exact transitions (:class:`~palm_framework.protocols.HasTransitions`)."""
+    from palm_framework.analysis.optimal import reachable_states
+
+    ground: list[State] = []
+
+    def given(node: Any, space: AbstractSpace, gamma: float, rewards: PseudoRewards) -> Any:
+        if not isinstance(task, HasTransitions):
+            raise RunError(
+                f"subtask {node.label}'s model cannot be given: the {task.domain} task has no "
+                "exact transitions (HasTransitions); it is a simulator only"
+            )
+        if not ground:
+            ground.extend(reachable_states(task))
+        return given_learner(node, task, ground, space, gamma, rewards)
+
+    return given
+
+
 def given_learner(
     node: Any,
     task: Task,
@@ -113,7 +135,7 @@ def given_learner(
             pair = (sid, space.action_id(ref.key))
             visits[pair] = visits.get(pair, 0) + 1
             cells = sums.setdefault(pair, {})
-            for p, nxt, _ in task.transitions(state, ref.action):
+            for p, nxt, _ in task.transitions(state, ref.action):  # type: ignore[attr-defined]
                 ending = node.ending(nxt)
                 nid = _observe(node, space, nxt, None, ending)
                 r = _pseudo(ending, rewards)

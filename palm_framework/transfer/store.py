@@ -32,12 +32,18 @@ from palm_framework.abstract_space import Ending
 from palm_framework.errors import Problem, ProblemsError, problems_from_validation, shown_text
 from palm_framework.hierarchy.grounding import model_label
 from palm_framework.hierarchy.loader import MAX_MAGNITUDE, Hierarchy, number_problems, read_json
+from palm_framework.protocols import (
+    ExportsCounts,
+    HasSubtaskModels,
+    RecordsChoices,
+    TakesPreferences,
+)
 from palm_framework.transfer.keys import key_from_json, key_to_json
 from palm_framework.transfer.signature import differences, subtask_signature
 from palm_framework.util.strict import StrictModel
 
 if TYPE_CHECKING:
-    from palm_framework.agent.palm import PalmAgent, SubtaskModel
+    from palm_framework.agent.palm import SubtaskModel
 
 FORMAT = "palm-model/1"
 SUFFIX = ".model.json"
@@ -118,21 +124,24 @@ class ModelRecord:
 # --------------------------------------------------------------------------- writing
 
 
-def export_model(agent: PalmAgent, model: SubtaskModel, choices: bool = True) -> ModelFile | None:
+def export_model(
+    agent: HasSubtaskModels, model: SubtaskModel, choices: bool = True
+) -> ModelFile | None:
     """The file content of one of ``agent``'s models; None if its learner cannot export
     (a given model is not learned, so it is not saved).
 
     With ``choices`` each state also records the child the planner last chose there, if the
     planner can say (``choices``, as value iteration can).
     """
-    export = getattr(model.learner, "export_counts", None)
-    if export is None:
+    learner, planner = model.learner, model.planner
+    if not isinstance(learner, ExportsCounts):
         return None
     name, args = model.key
     space = model.space
-    counts = export()
-    chosen_by = getattr(model.planner, "choices", None)
-    chosen = chosen_by(model.learner.model) if choices and chosen_by is not None else {}
+    counts = learner.export_counts()
+    chosen: dict[int, int] = {}
+    if choices and isinstance(planner, RecordsChoices):
+        chosen = dict(planner.choices(learner.model))
     states = []
     for sid, key in enumerate(space.state_keys):
         choice = chosen.get(sid)
@@ -162,7 +171,7 @@ def export_model(agent: PalmAgent, model: SubtaskModel, choices: bool = True) ->
         for p in counts["pairs"]
     ]
     hierarchy = agent.hierarchy
-    settings = getattr(model.learner, "settings", None)
+    settings = hierarchy.subtasks[name].learner.settings  # what the learner was built with
     return ModelFile(
         format=FORMAT,
         hierarchy=hierarchy.name,
@@ -180,7 +189,7 @@ def export_model(agent: PalmAgent, model: SubtaskModel, choices: bool = True) ->
     )
 
 
-def save_models(agent: PalmAgent, folder: Path) -> list[Path]:
+def save_models(agent: HasSubtaskModels, folder: Path) -> list[Path]:
     """Write every learned model of ``agent`` to ``folder``; return the files written."""
     folder.mkdir(parents=True, exist_ok=True)
     written = []
@@ -489,7 +498,7 @@ class Installed:
     dropped_children: tuple[str, ...]
 
 
-def install(agent: PalmAgent, record: ModelRecord) -> Installed:
+def install(agent: HasSubtaskModels, record: ModelRecord) -> Installed:
     """Put ``record``'s model into ``agent`` (replacing any model of the same key).
 
     Transitions through a child the subtask no longer has are discarded, and that child is
@@ -499,11 +508,19 @@ def install(agent: PalmAgent, record: ModelRecord) -> Installed:
     spec = agent.hierarchy.subtasks[data.subtask]
     children = {c.task for c in spec.children}
     model = agent.make_model(spec, record.key, data.label)
-    load = getattr(model.learner, "load_counts", None)
-    if load is None:
+    learned = model.learner.model
+    if not isinstance(model.learner, ExportsCounts):
         raise ProblemsError(
-            [Problem(record.source, "learner", f"learner {data.learner.name!r} cannot load models")]
+            [
+                Problem(
+                    record.source,
+                    "learner",
+                    f"learner {data.learner.name!r} cannot load models: it lacks the "
+                    "ExportsCounts capability (export_counts and load_counts)",
+                )
+            ]
         )
+    load = model.learner.load_counts
     space = model.space
     dropped: set[str] = set()
 
@@ -558,9 +575,8 @@ def install(agent: PalmAgent, record: ModelRecord) -> Installed:
         load({"format": counts.format, "m": counts.m, "vmax": counts.vmax, "pairs": pairs})
     except ValueError as err:
         raise ProblemsError([Problem(record.source, "counts", str(err))]) from None
-    prefer = getattr(model.planner, "prefer", None)
-    if prefer is not None and hints:
-        prefer(model.learner.model, hints)
+    if isinstance(model.planner, TakesPreferences) and hints:
+        model.planner.prefer(learned, hints)
     agent.models[record.key] = model
     return Installed(
         data.label, len(pairs), len(data.counts.pairs) - len(pairs), tuple(sorted(dropped))

@@ -18,7 +18,7 @@ from palm_example.four_rooms import FourRoomsDomain, FourRoomsOptions
 from palm_example.policy_iteration import PolicyIteration
 
 #: palm-framework's own plugins this one builds on (R-MAX learns every subtask's model).
-BUILT_INS = ("taxi", "value_iteration", "rmax", "hierarchies")
+BUILT_INS = ("taxi", "value_iteration", "rmax", "hierarchies", "palm")
 
 
 @pytest.fixture(scope="module")
