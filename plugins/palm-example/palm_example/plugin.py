@@ -13,8 +13,15 @@ from palm_framework.hookspecs import Register, hookimpl
 
 from palm_example.four_rooms import register_domains
 from palm_example.policy_iteration import register_planners
+from palm_example.sarsa import register_agents
 
-__all__ = ["hierarchy_files", "register_domains", "register_hierarchies", "register_planners"]
+__all__ = [
+    "hierarchy_files",
+    "register_agents",
+    "register_domains",
+    "register_hierarchies",
+    "register_planners",
+]
 
 #: The plugin API this plugin is written against: palm-framework refuses to load it, with a
 #: message saying so, if its own API is older (or of another major version).

@@ -9,8 +9,9 @@ from palm_framework.testing import assert_checks_pass, check_cases, check_domain
 
 from palm_example.four_rooms import FourRoomsDomain
 
-#: This plugin and the built-ins its hierarchy names (R-MAX, the hierarchies' loader).
-REGISTRY = load_plugins(only=("rmax", "palm_example"))
+#: This plugin and the built-ins its hierarchy names (R-MAX), and Taxi (its agent kind is
+#: checked on a small Taxi task).
+REGISTRY = load_plugins(only=("rmax", "taxi", "palm_example"))
 
 
 @pytest.mark.parametrize("record", check_cases("palm_example", REGISTRY))

@@ -38,6 +38,7 @@ def test_found_through_its_entry_point(registry: PluginRegistry) -> None:
         "four_rooms",
         "policy_iteration",
         "four-rooms",
+        "sarsa",
     ]
     assert registry.hierarchy("four-rooms").name == "four-rooms.json"
 
