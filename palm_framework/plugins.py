@@ -99,6 +99,7 @@ class DomainFactory(Protocol):
 
     def __call__(self) -> Domain: ...
 
+
 #: kind -> the hook that registers it
 _HOOKS: dict[Kind, str] = {
     "domain": "register_domains",

@@ -25,16 +25,20 @@ from __future__ import annotations
 
 import functools
 import inspect
-from collections.abc import Callable, Sequence
-from typing import Any, ClassVar
+from collections.abc import Callable, Mapping, Sequence
+from typing import TYPE_CHECKING, Any, ClassVar
 
 import numpy as np
 from pydantic import BaseModel, ConfigDict, model_validator
 
 from palm_framework.errors import RunError
 from palm_framework.gym.adapters import Adapter, GenericAdapter, transition_table
+from palm_framework.protocols import ClassSpec, HelperSpec, PrimitiveSpec
 from palm_framework.state import Action, State
 from palm_framework.util.suggest import closest
+
+if TYPE_CHECKING:
+    from palm_framework.plugins import DomainFactory
 
 PREFIX = "gym:"
 #: When the env has no TimeLimit, the per-episode cap on primitive steps.
@@ -169,12 +173,15 @@ class ModelGymTask(GymTask):
 
     def __init__(self, *args: Any, **kwargs: Any) -> None:
         super().__init__(*args, **kwargs)
-        self._table = transition_table(self.env)
+        table = transition_table(self.env)
+        assert table is not None, "made only for an env with a P table (see sample_task)"
+        self._table = table
 
     def transitions(self, state: State, action: Action) -> list[tuple[float, State, float]]:
         """``P[s][a]`` with outcomes of the same next state and reward merged."""
         merged: dict[tuple[State, float], float] = {}
         index = self.adapter.index(state)
+        assert index is not None  # an adapter with an exact model indexes the env's states
         for p, nxt, reward, terminated in self._table[index][self.adapter.env_action(action)]:
             key = (self.adapter.state_of(int(nxt), bool(terminated)), float(reward))
             merged[key] = merged.get(key, 0.0) + float(p)
@@ -214,7 +221,7 @@ MAKE_OPTIONS = ("max_episode_steps",)
 
 def make_domain(
     env_id: str, *, adapter: type[Adapter] | None = None, name: str | None = None
-) -> type:
+) -> DomainFactory:
     """A domain class for the Gymnasium env ``env_id`` (named ``gym:<id>`` unless ``name``
     is given); ``adapter`` overrides the one chosen by :func:`adapter_for`.
 
@@ -268,9 +275,9 @@ def make_domain(
             self.name = domain_name
             self.env_id = env_id
             self.adapter = chosen
-            self.classes = dict(classes)
-            self.primitives = dict(primitives)
-            self.helpers = dict(helpers)
+            self.classes: Mapping[str, ClassSpec] = dict(classes)
+            self.primitives: Mapping[str, PrimitiveSpec] = dict(primitives)
+            self.helpers: Mapping[str, HelperSpec] = dict(helpers)
 
         def make_env(self, options: BaseModel) -> Any:
             """The env these options make."""
@@ -297,7 +304,7 @@ def make_domain(
 
 
 @functools.cache
-def domain_class(env_id: str) -> type:
+def domain_class(env_id: str) -> DomainFactory:
     """The domain class of ``gym:<env_id>``, made once per process; a LookupError
     (:class:`GymUnavailable`) says why when there is none."""
     try:

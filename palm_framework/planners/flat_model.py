@@ -40,7 +40,7 @@ class _Grow:
     __slots__ = ("data", "size")
 
     def __init__(self, dtype: type) -> None:
-        self.data = np.zeros(16, dtype=dtype)
+        self.data: np.ndarray = np.zeros(16, dtype=dtype)
         self.size = 0
 
     def view(self) -> np.ndarray:
@@ -418,7 +418,9 @@ def _first_seen(orders: list[np.ndarray]) -> np.ndarray:
 
 
 def arrays_from_outcomes(
-    acts: Sequence[Sequence[int]], outs: Sequence[Sequence[Sequence[object]]], gamma: float
+    acts: Sequence[Sequence[int]],
+    outs: Sequence[Sequence[Sequence[Sequence[object]]]],
+    gamma: float,
 ) -> OutcomeArrays:
     """Rows read through ``outcomes`` (per state its actions and their outcome lists) as
     arrays; checks that each outcome is ``(probability, next_state, reward, k)``."""

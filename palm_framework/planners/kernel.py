@@ -41,7 +41,7 @@ def _csr_matvec() -> Any:
         except ImportError:  # pragma: no cover - a scipy without it: the public product
             from scipy.sparse import csr_array
 
-            def csr_matvec(n_row, n_col, indptr, indices, data, x, y):  # type: ignore[no-untyped-def]
+            def csr_matvec(n_row, n_col, indptr, indices, data, x, y):
                 y += csr_array((data, indices, indptr), shape=(n_row, n_col)) @ x
 
         _CSR_MATVEC.append(csr_matvec)
