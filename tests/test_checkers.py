@@ -16,6 +16,7 @@ from palm_example.four_rooms import FourRoomsDomain, FourRoomsTask
 from palm_example.policy_iteration import PolicyIteration
 from pydantic import BaseModel
 
+from palm_framework.baselines.qlearning import QLearningAgent
 from palm_framework.cli import main
 from palm_framework.hookspecs import hookimpl
 from palm_framework.learners.rmax import RMax, RMaxModel
@@ -30,6 +31,7 @@ from palm_framework.testing import (
     assert_checks_pass,
     assert_plugin_passes,
     built_in_plugins,
+    check_agent,
     check_cases,
     check_domain,
     check_learner,
@@ -93,6 +95,7 @@ def test_the_example_plugin_passes_by_plugin_and_by_distribution(registry) -> No
         ("domain", "four_rooms"),
         ("planner", "policy_iteration"),
         ("hierarchy", "four-rooms"),
+        ("agent", "sarsa"),
     }
     assert {(r.kind, r.name) for r in records_of("taxi", registry)} == {
         ("domain", "taxi"),
@@ -560,3 +563,77 @@ def test_a_name_the_registry_resolves_can_be_checked(registry) -> None:
     report = check_registered(record, registry)
     assert report.subject == "domain gym:FrozenLake-v1"
     assert problems_of(report, "Options is a pydantic model") == []
+
+
+# --------------------------------------------------------------------------- agent kinds
+
+
+class UnseededQLearning(QLearningAgent):
+    """Seeds its generator from the global random module, not from its context."""
+
+    @classmethod
+    def build(cls, settings, context):
+        agent = super().build(settings, context)
+        agent.rng = np.random.default_rng(random.randrange(10**9))
+        return agent
+
+
+class NeedsAlphaSpec(QLearningAgent.Settings):
+    alpha_decay: float  # no default: an experiment must give it
+
+
+class NeedsAlphaQLearning(QLearningAgent):
+    Settings = NeedsAlphaSpec
+
+
+class AgentPlugin:
+    @hookimpl
+    def register_agents(self, register) -> None:
+        register("unseeded", UnseededQLearning)
+        register("needs_alpha", NeedsAlphaQLearning)
+
+
+@pytest.fixture(scope="module")
+def agent_registry():
+    found = load_plugins(only=["taxi", "hierarchies"], extra=[("agents", AgentPlugin)])
+    assert found.problems == []
+    return found
+
+
+def test_an_agent_kind_that_ignores_its_seeds_is_named(agent_registry) -> None:
+    random.seed(3)
+    report = check_agent(UnseededQLearning, "unseeded", agent_registry, episodes=2)
+    assert problems_of(report, "runs from an experiment file") == []
+    (problem,) = problems_of(report, "is deterministic under a seed")
+    assert "draw every random choice from the generators of the AgentContext" in problem
+
+
+def test_an_agent_kind_whose_settings_need_a_value_is_named(agent_registry) -> None:
+    report = check_agent(NeedsAlphaQLearning, "needs_alpha", agent_registry)
+    (problem,) = problems_of(report, "runs from an experiment file")
+    assert (
+        "agents[0].alpha_decay" in problem and "give every field of Settings a default" in problem
+    )
+    report = check_agent(
+        NeedsAlphaQLearning,
+        "needs_alpha",
+        agent_registry,
+        settings={"alpha_decay": 0.5},
+        episodes=2,
+    )
+    assert_checks_pass(report)
+
+
+def test_an_agent_kind_declaring_too_little_is_named() -> None:
+    class Hierarchical(QLearningAgent):
+        uses_hierarchy = True
+
+    class Unsure(QLearningAgent):
+        keeps_models = "no"  # type: ignore[assignment]
+
+    report = check_agent(Hierarchical, "hierarchical")
+    (problem,) = problems_of(report, "Settings, uses_hierarchy")
+    assert "does not extend HierarchyAgentSpec" in problem
+    assert len(report.results) == 1
+    (problem,) = problems_of(check_agent(Unsure, "unsure"), "Settings, uses_hierarchy")
+    assert problem == "keeps_models is 'no'; declare it True or False"

@@ -6,7 +6,8 @@ to fix (a plugin's exception becomes a problem too, never an exception of the ch
 :func:`assert_checks_pass` turns failures into one :class:`CheckError` (an
 :class:`AssertionError`) for tests; ``palm check NAME`` prints the same reports.
 
-- :func:`check_domain`, :func:`check_planner`, :func:`check_learner`: one class each;
+- :func:`check_domain`, :func:`check_planner`, :func:`check_learner`, :func:`check_agent`:
+  one class each;
 - :func:`fake_model`: a small explicit SMDP for planner tests (:class:`FakeModel`);
 - :func:`check_plugin`, :func:`assert_plugin_passes`, :func:`check_cases`: everything a
   plugin registers, by plugin name; :func:`built_in_plugins`: palm-framework's own.
@@ -14,6 +15,7 @@ to fix (a plugin's exception becomes a problem too, never an exception of the ch
 See docs/plugins.md, "Checking a plugin".
 """
 
+from palm_framework.testing.agents import check_agent
 from palm_framework.testing.domains import check_domain
 from palm_framework.testing.fake_model import FakeModel, fake_model
 from palm_framework.testing.learners import check_learner
@@ -41,6 +43,7 @@ __all__ = [
     "assert_checks_pass",
     "assert_plugin_passes",
     "built_in_plugins",
+    "check_agent",
     "check_cases",
     "check_domain",
     "check_learner",

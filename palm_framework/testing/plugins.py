@@ -33,13 +33,14 @@ from palm_framework.plugins import (
     UnknownPluginError,
     default_registry,
 )
+from palm_framework.testing.agents import check_agent
 from palm_framework.testing.domains import check_domain
 from palm_framework.testing.learners import check_learner
 from palm_framework.testing.planners import check_planner
 from palm_framework.testing.report import CheckReport, CheckResult, assert_checks_pass
 
 #: The kinds the checkers know, in the order they run (other kinds are listed, skipped).
-CHECKED_KINDS: tuple[Kind, ...] = ("domain", "planner", "learner", "hierarchy")
+CHECKED_KINDS: tuple[Kind, ...] = ("domain", "planner", "learner", "hierarchy", "agent")
 
 
 def built_in_plugins() -> list[str]:
@@ -65,6 +66,8 @@ def check_registered(
         return check_learner(record.obj, name=record.name, **options)
     if record.kind == "hierarchy":
         return check_hierarchy_file(record, registry or default_registry())
+    if record.kind == "agent":
+        return check_agent(record.obj, record.name, registry or default_registry(), **options)
     report = CheckReport(record.kind, record.name)
     report.results.append(CheckResult("checks", skipped=f"no checker for {record.kind}s yet"))
     return report
