@@ -305,18 +305,18 @@ def _layout(domain: Any, task: Any, problems: list[str]) -> None:
 
 
 def _walk(task: Any, seed: int, wanted: int, walked: list[State], problems: list[str]) -> None:
-    """A random walk from the start, restarting at terminal states; keeps ``wanted`` distinct
-    states spread along it (terminal ones too)."""
+    """A random walk from the start, restarting at terminal states and at the step cap (at
+    most 200 steps); keeps ``wanted`` distinct states spread along it (terminal ones too)."""
     rng = np.random.default_rng([seed, 1])
     env = np.random.default_rng([seed, 2])
-    start = task.initial_state()
     seen: dict[Any, State] = {}
-    state, length = start, 0
+    state, length = task.initial_state(), 0
+    episode = min(200, int(task.step_cap))  # an episode never runs past the task's cap
     for _ in range(wanted * 40):
         key = getattr(state, "values", state)
         seen.setdefault(key, state)
-        if bool(task.is_terminal(state)) or length >= 200:
-            state, length = start, 0
+        if bool(task.is_terminal(state)) or length >= episode:
+            state, length = task.initial_state(), 0  # a new episode, as the runner starts one
             continue
         actions = list(task.actions(state))
         if not actions:
