@@ -815,7 +815,9 @@ def check_abstraction(
         for i in members:
             best = {ref.key for ref in solution.optimal_children(i)}
             common = best if common is None else common & best
-            chosen.add(solution.chosen(i).key)  # type: ignore[union-attr]
+            picked = solution.chosen(i)
+            assert picked is not None  # the subtask runs at its members: a child is offered
+            chosen.add(picked.key)
         if not common:
             conflicts.append(key)
         elif len(chosen) > 1:

@@ -104,6 +104,7 @@ class Demonstration:
     def __eq__(self, other: object) -> bool:
         return isinstance(other, Demonstration) and self._key() == other._key()
 
+    # Unhashable, as equal demonstrations need not be the same object (mypy wants a method).
     __hash__ = None  # type: ignore[assignment]
 
 

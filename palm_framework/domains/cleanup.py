@@ -244,9 +244,9 @@ class CleanupTask:
         return self._goal(state.values)
 
     def step(
-        self, state: State, action: Action, rng: np.random.Generator
+        self, state: State, action: Action, rng: np.random.Generator | None
     ) -> tuple[State, float, bool]:
-        """Deterministic: ``rng`` is never drawn from."""
+        """Deterministic: ``rng`` is never drawn from (so it may be None)."""
         values = self._next(state.values, action[0])
         if values is state.values:
             return state, 0.0, self._goal(values)
@@ -254,7 +254,7 @@ class CleanupTask:
         return State(self.layout, values), 1.0 if done else 0.0, done
 
     def transitions(self, state: State, action: Action) -> list[tuple[float, State, float]]:
-        nxt, reward, _ = self.step(state, action, None)  # type: ignore[arg-type]
+        nxt, reward, _ = self.step(state, action, None)
         return [(1.0, nxt, reward)]
 
     def helper(self, name: str) -> Callable[..., Any]:

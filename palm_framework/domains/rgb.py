@@ -49,7 +49,8 @@ def font(size: int) -> ImageFont.FreeTypeFont | ImageFont.ImageFont:
 
 def tint(color: tuple[int, int, int], amount: float) -> tuple[int, int, int]:
     """``color`` mixed with white: ``amount`` 0 keeps it, 1 gives white."""
-    return tuple(round(c + (255 - c) * amount) for c in color)  # type: ignore[return-value]
+    r, g, b = (round(c + (255 - c) * amount) for c in color)
+    return (r, g, b)
 
 
 def _canvas(width: int, height: int) -> tuple[Any, ImageDraw.ImageDraw]:

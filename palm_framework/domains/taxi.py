@@ -308,9 +308,9 @@ class TaxiTask:
             if start not in self.depots or goal not in self.depots:
                 raise ValueError(f"unknown depot in passenger {start!r} -> {goal!r}")
         values: list[Any] = list(self.grid.taxi_start)
-        if self.fuel:
-            start = self.options.fuel_start  # type: ignore[attr-defined]
-            values.append(self.fuel if start is None else start)
+        if isinstance(self.options, FuelTaxiOptions):
+            fuel_start = self.options.fuel_start
+            values.append(self.options.fuel if fuel_start is None else fuel_start)
         for start, goal in passengers:
             values += [*self.depots[start], False, goal, False]
         return State(self.layout, tuple(values))

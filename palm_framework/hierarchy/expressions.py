@@ -1002,7 +1002,7 @@ def _is_zero(expr: Expr) -> bool:
         return expr.value == 0 and expr.value is not None
     if isinstance(expr, Apply) and all(isinstance(e, Literal) for e in expr.args):
         try:
-            return expr.bind(None, {})(None) == 0  # type: ignore[arg-type]
+            return expr.bind(None, {})(None) == 0  # type: ignore[arg-type]  # no task: literals
         except Exception:
             return False
     return False

@@ -41,7 +41,10 @@ class ChildRef:
 
     @property
     def label(self) -> str:
-        return str(self.action) if self.action is not None else self.subtask.label  # type: ignore[union-attr]
+        if self.action is not None:
+            return str(self.action)
+        assert self.subtask is not None  # a child is a primitive action or a subtask
+        return self.subtask.label
 
 
 #: What :meth:`GroundedSubtask.observe` gives: (abstract state, ending, applicable children).
@@ -194,11 +197,12 @@ class GroundedSubtask:
             if ending is Ending.RUNNING:
                 listed = tuple(self.children(state))
                 sets = self._child_sets
-                children = sets.get(listed)  # type: ignore[assignment]
-                if children is None:
+                interned = sets.get(listed)
+                if interned is None:
                     if len(sets) >= _MAX_CHILD_SETS:
                         sets.clear()
-                    children = sets[listed] = listed
+                    interned = sets[listed] = listed
+                children = interned
             found = (self.abstract(state), ending, children)
             self._grounder.remember(self._seen, state.values, found)
         return found

@@ -24,7 +24,7 @@ import time
 from dataclasses import dataclass, field
 from importlib import metadata
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from palm_framework.agent.episode import run_episode
 from palm_framework.agent.spec import DEFAULT_KIND
@@ -39,7 +39,10 @@ OPTIMUM_STATE_LIMIT = 200_000
 #: frames of an episode kept at most, and their largest width in pixels
 EPISODE_FRAMES = 120
 EPISODE_WIDTH = 480
-PANELS = (
+if TYPE_CHECKING:
+    from palm_framework.experiments.plot import Metric, View
+
+PANELS: tuple[tuple[str, Metric, View, int, str], ...] = (
     # (key, metric, view, window, title)
     ("cumulative-reward", "reward", "cumulative", 1, "cumulative reward"),
     ("cumulative-steps", "steps", "cumulative", 1, "cumulative steps"),
@@ -89,10 +92,10 @@ def curve_panels(run: RunFolder) -> list[tuple[str, str, str]]:
 
     out = []
     for _, metric, view, window, title in PANELS:
-        lines = curves(run.rows, run.labels, metric, view, window)  # type: ignore[arg-type]
+        lines = curves(run.rows, run.labels, metric, view, window)
         trials = max((c.trials for c in lines), default=0)
         heading = f"{title}: mean of {trials} trials, 95% band"
-        label = axis_label(metric, view, window)  # type: ignore[arg-type]
+        label = axis_label(metric, view, window)
         linear = _uri(_png(figure_of(lines, label, heading)), "image/png")
         log = _uri(_png(figure_of(lines, label, heading, log=True)), "image/png")
         out.append((title, linear, log))

@@ -282,7 +282,7 @@ class UCT:
         row = entry.rows.get(state)
         if row is None:
             row = self._row(entry, model, state)
-        if row is False:
+        if not isinstance(row, _Row):  # False: an absorbing state
             entry.node_of[key] = -1
             return -1
         node = len(entry.node_n)
@@ -291,7 +291,7 @@ class UCT:
         entry.node_tried.append(0)
         entry.node_v.append(0.0)
         entry.node_base.append(len(entry.pair_n))
-        samplers = row.samplers  # type: ignore[union-attr]
+        samplers = row.samplers
         entry.node_size.append(len(samplers))
         for i in self._draws.shuffled(len(samplers)):
             entry.pair_sampler.append(samplers[i])
