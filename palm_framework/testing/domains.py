@@ -24,7 +24,16 @@ import numpy as np
 from pydantic import BaseModel, ValidationError
 
 from palm_framework.hierarchy.expressions import VALUE_TYPES
-from palm_framework.protocols import ClassSpec, HelperSpec, PrimitiveSpec
+from palm_framework.protocols import (
+    ClassSpec,
+    DeclaresValues,
+    HasFailure,
+    HasStartDistribution,
+    HasTransitions,
+    HelperSpec,
+    PrimitiveSpec,
+    SamplesStarts,
+)
 from palm_framework.state import Action, State, StateLayout
 from palm_framework.testing.report import CheckReport, Collector, raised
 
@@ -405,9 +414,8 @@ def _action_problem(
 def _transitions(
     task: Any, walked: Sequence[State], seed: int, samples: int, problems: list[str]
 ) -> str | None:
-    transitions = getattr(task, "transitions", None)
-    if not callable(transitions):
-        return "the task has no transitions(): a simulator only"
+    if not _has(task, HasTransitions):
+        return "the task has no transitions() (HasTransitions): a simulator only"
     rng = np.random.default_rng([seed, 3])
     for state in walked:
         if task.is_terminal(state):
@@ -620,11 +628,10 @@ def _render(task: Any, walked: Sequence[State], problems: list[str]) -> None:
 
 def _capabilities(task: Any, walked: Sequence[State], seed: int, problems: list[str]) -> str | None:
     present = []
-    failed = getattr(task, "is_failure", None)
-    if callable(failed):
+    if _has(task, HasFailure):
         present.append("is_failure")
         for state in walked:
-            value = failed(state)
+            value = task.is_failure(state)
             if not isinstance(value, bool | np.bool_):
                 problems.append(f"is_failure({_show(state)}) returned {_what(value)}, not a bool")
                 break
@@ -635,21 +642,19 @@ def _capabilities(task: Any, walked: Sequence[State], seed: int, problems: list[
                 )
                 break
     support: set[Any] | None = None
-    distribution = getattr(task, "start_distribution", None)
-    if callable(distribution):
+    if _has(task, HasStartDistribution):
         present.append("start_distribution")
-        entries = list(distribution())
+        entries = list(task.start_distribution())
         total = sum(float(p) for p, _ in entries)
         if abs(total - 1.0) > SUM_TOLERANCE:
             problems.append(f"the probabilities of start_distribution() sum to {total:.9g}, not 1")
         support = {s.values for _, s in entries if isinstance(s, State)}
         if len(support) < len(entries):
             problems.append("start_distribution() holds entries that are not States")
-    sampler = getattr(task, "sample_start", None)
-    if callable(sampler):
+    if _has(task, SamplesStarts):
         present.append("sample_start")
-        a = sampler(np.random.default_rng([seed, 4]))
-        b = sampler(np.random.default_rng([seed, 4]))
+        a = task.sample_start(np.random.default_rng([seed, 4]))
+        b = task.sample_start(np.random.default_rng([seed, 4]))
         if getattr(a, "values", a) != getattr(b, "values", b):
             problems.append(
                 "sample_start() gave different states for generators seeded alike; draw "
@@ -670,10 +675,9 @@ def _declared_values(
     """The optional ``DeclaresValues`` capability (what a Gymnasium observation space is
     built from): every attribute value of the states seen and of the static objects is
     among the declared ones."""
-    declare = getattr(domain, "attribute_values", None)
-    if not callable(declare):
-        return "the domain does not declare attribute_values()"
-    declared = declare(options)
+    if not _has(domain, DeclaresValues):
+        return "the domain does not declare attribute_values() (DeclaresValues)"
+    declared = domain.attribute_values(options)
     seen: list[tuple[str, str, str, Any]] = []
     for state in walked:
         for cls, objects in task.layout.objects.items():
@@ -697,6 +701,12 @@ def _declared_values(
                 f"declares for {cls}.{attr}"
             )
     return None
+
+
+def _has(obj: Any, capability: type) -> bool:
+    """Whether ``obj`` has an optional capability of palm_framework.protocols (without
+    narrowing ``obj`` to it for the type checker: it keeps its other members)."""
+    return isinstance(obj, capability)
 
 
 def _names(task: Any) -> dict[str, set[str]]:
