@@ -348,13 +348,13 @@ class BRTDP:
             row = rows.get(s)
             if row is None:
                 row = self._build(entry, model, s)
-            if row is False:
+            if not isinstance(row, _Row):  # False: an absorbing state
                 break
-            path.append((s, row))  # type: ignore[arg-type]
-            i = self._backup(entry, s, row)  # type: ignore[arg-type]
+            path.append((s, row))
+            i = self._backup(entry, s, row)
             if step == 0:
                 stop = (up[start] - lo[start]) / tau
-            succ = row.succ[i]  # type: ignore[union-attr]
+            succ = row.succ[i]
             total = 0.0
             gaps = []
             for w, y in succ:
@@ -427,7 +427,7 @@ class BRTDP:
                 entry.up.pop(s, None)  # it was worth exactly 0; now it has actions
                 entry.lo.pop(s, None)
                 changed.extend(entry.preds.get(s, ()))
-            elif old.actions == acts and old.outcomes == outs:  # type: ignore[union-attr]
+            elif isinstance(old, _Row) and old.actions == acts and old.outcomes == outs:
                 continue
             if not acts:
                 changed.extend(entry.preds.get(s, ()))  # now absorbing: worth 0
