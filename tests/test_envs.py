@@ -54,6 +54,17 @@ def test_dict_observations_pass_check_env(env_id: str) -> None:
         check_env(env.unwrapped)
 
 
+@pytest.mark.parametrize("env_id", ["palm/Taxi-v0", "palm/CleanupTwoRooms-v0"])
+def test_sampled_starts_pass_check_env(env_id: str) -> None:
+    env = gym.make(env_id, starts="sample", include_static=False)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        check_env(env.unwrapped)
+    obs, _ = env.reset(seed=0)
+    assert obs.shape == (env.unwrapped.task.layout.size,)  # the state alone
+    assert env.unwrapped.decode(obs) == env.unwrapped.state
+
+
 @pytest.mark.skipif(not _four_rooms_installed(), reason="the example plugin is not installed")
 def test_a_plugins_domain_gets_an_env() -> None:
     """four_rooms (plugins/palm-example) declares its values; its goal is drawn per reset."""

@@ -207,7 +207,10 @@ class ObservationCodec:
             )
 
     def static_codes(self, task: Task) -> list[int]:
-        """The codes of ``task``'s static objects (fixed for the task, so computed once)."""
+        """The codes of ``task``'s static objects (fixed for the task, so computed once);
+        none when the observation leaves them out."""
+        if not self.include_static:
+            return []
         flat = [
             value
             for objects in task.static_objects.values()
