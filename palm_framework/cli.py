@@ -536,7 +536,7 @@ def _experiment_to_run(args: argparse.Namespace, registry: Any) -> Any:
     if args.load_models is not None:
         names = [n for n in (args.load_subtasks or "").split(",") if n] or None
         load = LoadModels(folder=str(args.load_models), subtasks=names)
-        attach_models(experiment, load, "command line", "--load-models")
+        attach_models(experiment, load, "command line", "--load-models", registry)
     changes = {
         k: v
         for k, v in (("trials", args.trials), ("episodes", args.episodes), ("seed", args.seed))
@@ -600,7 +600,7 @@ def _write_results(folder: Path, plot: bool) -> list[str]:
     """Write the run's summary table (and plot); the lines saying where they went."""
     from palm_framework.experiments.plot import plot_run
     from palm_framework.experiments.run_folder import read_run
-    from palm_framework.experiments.summary import run_summary, write_summary
+    from palm_framework.experiments.summary import goal_warnings, run_summary, write_summary
 
     run = read_run(folder)
     csv_path, md_path = write_summary(run, run_summary(run))
@@ -612,6 +612,8 @@ def _write_results(folder: Path, plot: bool) -> list[str]:
 
 def _cmd_validate(args: argparse.Namespace) -> int:
     from palm_framework.discovery.demos import is_demonstrations_file, read_demonstrations
+    for warning in goal_warnings(run.rows, run.labels):
+        print(f"warning: {warning}", file=sys.stderr)
     from palm_framework.experiments.config import check_experiment, load_notes
     from palm_framework.hierarchy.loader import check_hierarchy, read_json
 
@@ -799,12 +801,17 @@ def _cmd_summary(args: argparse.Namespace) -> int:
         print("\n".join(write_sweep_results(args.folder, plot=False)))
         return 0
     from palm_framework.experiments.run_folder import read_run
-    from palm_framework.experiments.summary import format_markdown, run_summary, write_summary
+    from palm_framework.experiments.summary import (
+        format_markdown,
+        goal_warnings,
+        run_summary,
+        write_summary,
+    )
 
     run = read_run(args.folder)
     table = run_summary(run)
     csv_path, md_path = write_summary(run, table)
-    print(format_markdown(run.name, table), end="")
+    print(format_markdown(run.name, table, goal_warnings(run.rows, run.labels)), end="")
     print(f"\nsummary: {md_path} (and {csv_path.name})")
     return 0
 

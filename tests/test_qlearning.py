@@ -218,7 +218,9 @@ def test_a_palm_agent_refuses_params_and_an_unknown_kind_names_the_known() -> No
     with pytest.raises(ProblemsError) as caught:
         check_experiment(data, "exp.json", registry)
     found = {p.path: p.message for p in caught.value.problems}
-    assert "a field of the kinds qlearning, rmaxq, not of kind palm" in found["agents[0].params"]
+    # (an installed plugin's kind, e.g. palm-example's sarsa, may be named too)
+    assert "a field of the kinds qlearning, rmaxq" in found["agents[0].params"]
+    assert "not of kind palm" in found["agents[0].params"]
     assert found["agents[1].kind"].startswith("unknown agent kind 'dqn'; known: palm, ")
     known = found["agents[1].kind"].partition("known: ")[2].split(", ")
     assert {"palm", "qlearning", "rmaxq"} <= set(known)

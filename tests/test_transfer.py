@@ -397,7 +397,8 @@ def test_a_whole_folder_loads_what_fits_and_says_what_it_dropped(registry, tmp_p
         "root does not fit subtask 'root' of hierarchy 'taxi-fuel-expert': state feature "
         "'fuel' (taxi.fuel) is new; failure was absent, is now 'taxi.fuel == 0'"
     ) in err
-    assert err.count("warning:") == 1, err
+    # one note on loading (3 episodes of fuel Taxi may also warn that none reached the goal)
+    assert err.count("warning:") - err.count("episodes reached the goal") == 1, err
     written = json.loads((tmp_path / "o" / "experiment.json").read_text())
     assert written["agents"][0]["load_models"] == {"folder": str((tmp_path / "m").resolve())}
     exp = load_experiment(str(tmp_path / "o" / "experiment.json"), registry)

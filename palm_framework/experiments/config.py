@@ -49,7 +49,7 @@ from palm_framework.hierarchy.loader import (
     resolve_hierarchy_path,
 )
 from palm_framework.plugins import strict_validate
-from palm_framework.protocols import ChecksSettings, HasTransitions
+from palm_framework.protocols import ChecksSettings, ExportsCounts, HasTransitions
 from palm_framework.transfer.signature import differences, subtask_signature
 from palm_framework.transfer.store import ModelRecord, check_records, read_model_folder
 from palm_framework.util.strict import StrictModel
@@ -495,6 +495,7 @@ def _resolve_transfers(
         raise ProblemsError(problems)
 
 
+            loadable(agent.loaded, hierarchy, registry, file, json_path([*where, "load_models"]))
 def load_model_records(
     load: LoadModels, hierarchy: Hierarchy, file: str, where: str, base: Path
 ) -> tuple[list[ModelRecord], list[Problem]]:
@@ -506,6 +507,28 @@ def load_model_records(
     """
     folder = Path(load.folder)
     if not folder.is_absolute() and not folder.exists():
+def loadable(
+    records: list[ModelRecord], hierarchy: Hierarchy, registry: Any, file: str, where: str
+) -> None:
+    """ProblemsError naming each learner that would load one of ``records`` without the
+    :class:`~palm_framework.protocols.ExportsCounts` capability."""
+    problems = []
+    for name in sorted({r.subtask for r in records}):
+        learner = hierarchy.subtasks[name].learner.name
+        if not issubclass(registry.learner(learner), ExportsCounts):
+            problems.append(
+                Problem(
+                    file,
+                    where,
+                    f"subtask {name!r}'s learner {learner!r} cannot load saved models: it lacks "
+                    "the ExportsCounts capability (export_counts and load_counts)",
+                    name,
+                )
+            )
+    if problems:
+        raise ProblemsError(problems)
+
+
         folder = base / folder
     records = read_model_folder(folder, load.subtasks, file, where)
     fit, problems = check_records(records, hierarchy, named=load.subtasks is not None)
@@ -552,8 +575,11 @@ def load_notes(experiment: Experiment) -> list[Problem]:
     )
 
 
-def attach_models(experiment: Experiment, load: LoadModels, file: str, where: str) -> None:
-    """Make every agent of ``experiment`` start from the saved models ``load`` names."""
+def attach_models(
+    experiment: Experiment, load: LoadModels, file: str, where: str, registry: Any = None
+) -> None:
+    """Make every agent of ``experiment`` start from the saved models ``load`` names (with
+    ``registry``, refusing learners that cannot load counts)."""
     problems: list[Problem] = []
     for agent in experiment.agents:
         if not agent.kind.keeps_models or agent.hierarchy is None:
@@ -573,6 +599,8 @@ def attach_models(experiment: Experiment, load: LoadModels, file: str, where: st
 
 def _unique(problems: list[Problem]) -> list[Problem]:
     return list(dict.fromkeys(problems))
+            if registry is not None:
+                loadable(agent.loaded, agent.hierarchy, registry, file, where)
 
 
 def _resolve_pretrain(

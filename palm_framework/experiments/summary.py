@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import csv
 import statistics
+from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -99,6 +100,25 @@ def run_summary(run: RunFolder) -> list[SummaryRow]:
     return summary_rows(run.rows, run.labels, run.summary_episodes)
 
 
+def goal_warnings(rows: list[dict[str, str]], labels: list[str]) -> list[str]:
+    """A warning per agent none of whose episodes reached the goal: its numbers measure
+    something else than learning the task (a subtask that cannot reach its goal, a step cap
+    too small, settings that never explore)."""
+    episodes: dict[str, int] = {}
+    reached: dict[str, int] = {}
+    for row in rows:
+        agent = row["agent"]
+        episodes[agent] = episodes.get(agent, 0) + 1
+        reached[agent] = reached.get(agent, 0) + (str(row.get("reached_goal")) == "1")
+    order = [a for a in labels if a in episodes] + sorted(set(episodes) - set(labels))
+    return [
+        f"agent {agent}: none of its {episodes[agent]} episodes reached the goal (check its "
+        "hierarchy's goals and 'when' conditions, the step cap, its settings)"
+        for agent in order
+        if reached[agent] == 0
+    ]
+
+
 def write_summary(run: RunFolder, table: list[SummaryRow]) -> tuple[Path, Path]:
     """Write ``summary.csv`` and ``summary.md`` into the run folder; return their paths."""
     csv_path, md_path = run.folder / "summary.csv", run.folder / "summary.md"
@@ -121,7 +141,8 @@ def write_summary(run: RunFolder, table: list[SummaryRow]) -> tuple[Path, Path]:
                     _number(s.last_ms),
                 ]
             )
-    md_path.write_text(format_markdown(run.name, table), encoding="utf-8")
+    warnings = goal_warnings(run.rows, run.labels)
+    md_path.write_text(format_markdown(run.name, table, warnings), encoding="utf-8")
     return csv_path, md_path
 
 
@@ -133,8 +154,8 @@ def _pair(ci: MeanCI) -> tuple[str, str]:
     return _number(ci.mean), _number(ci.half_width)
 
 
-def format_markdown(name: str, table: list[SummaryRow]) -> str:
-    """The table as Markdown, with a line saying what its figures are."""
+def format_markdown(name: str, table: list[SummaryRow], warnings: Sequence[str] = ()) -> str:
+    """The table as Markdown, with a line saying what its figures are, then ``warnings``."""
     first = table[0].first_episodes if table else FIRST_EPISODES
     last = table[0].last_episodes if table else 0
     header = [
@@ -172,6 +193,8 @@ def format_markdown(name: str, table: list[SummaryRow]) -> str:
             f"{s.last_ms:.3f}",
         ]
         lines.append("| " + " | ".join(cells) + " |")
+    if warnings:
+        lines += ["", *(f"**Warning:** {w}." for w in warnings)]
     return "\n".join(lines) + "\n"
 
 
