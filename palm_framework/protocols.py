@@ -10,13 +10,16 @@ from __future__ import annotations
 
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
-from typing import Any, ClassVar, NamedTuple, Protocol, runtime_checkable
+from typing import TYPE_CHECKING, Any, ClassVar, NamedTuple, Protocol, runtime_checkable
 
 import numpy as np
 from pydantic import BaseModel
 
 from palm_framework.abstract_space import AbstractSpace
 from palm_framework.state import Action, State, StateLayout
+
+if TYPE_CHECKING:
+    from palm_framework.learners.counts import CountsData
 
 #: The ``next`` of an outcome that leads to R-MAX's imagined absorbing state (value 0).
 IMAGINED = -1
@@ -369,11 +372,12 @@ class ExportsCounts(Protocol):
 
     Probed by :mod:`palm_framework.transfer.store` (saving models with ``--save-models``,
     carrying pretrained models; loading them with ``load_models`` / ``--load-models``,
-    which refuse a learner without it by name).  The data's format is the
-    ``counts`` of a model file (``format``, ``m``, ``vmax``, ``pairs``).
+    which refuse a learner without it by name).  The data's format is
+    :mod:`palm_framework.learners.counts` (``format``, ``m``, ``vmax``, ``pairs``), which
+    a model file's ``counts`` holds with state and action keys instead of ids.
     """
 
-    def export_counts(self) -> dict[str, Any]: ...
+    def export_counts(self) -> CountsData: ...
 
     def load_counts(self, counts: Mapping[str, Any]) -> None:
         """Replace what was learned by ``counts``; ValueError if they do not fit."""
