@@ -604,6 +604,8 @@ def _write_results(folder: Path, plot: bool) -> list[str]:
 
     run = read_run(folder)
     csv_path, md_path = write_summary(run, run_summary(run))
+    for warning in goal_warnings(run.rows, run.labels):
+        print(f"warning: {warning}", file=sys.stderr)
     lines = [f"summary: {md_path} (and {csv_path.name})"]
     if plot:
         lines.append(f"plot: {plot_run(run)}")
@@ -612,8 +614,6 @@ def _write_results(folder: Path, plot: bool) -> list[str]:
 
 def _cmd_validate(args: argparse.Namespace) -> int:
     from palm_framework.discovery.demos import is_demonstrations_file, read_demonstrations
-    for warning in goal_warnings(run.rows, run.labels):
-        print(f"warning: {warning}", file=sys.stderr)
     from palm_framework.experiments.config import check_experiment, load_notes
     from palm_framework.hierarchy.loader import check_hierarchy, read_json
 

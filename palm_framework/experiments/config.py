@@ -484,6 +484,7 @@ def _resolve_transfers(
             agent.loaded, agent.load_notes = load_model_records(
                 load, hierarchy, file, json_path([*where, "load_models"]), Path(file).parent
             )
+            loadable(agent.loaded, hierarchy, registry, file, json_path([*where, "load_models"]))
         except ProblemsError as err:
             problems.extend(err.problems)
     if own.pretrain is not None:
@@ -495,18 +496,6 @@ def _resolve_transfers(
         raise ProblemsError(problems)
 
 
-            loadable(agent.loaded, hierarchy, registry, file, json_path([*where, "load_models"]))
-def load_model_records(
-    load: LoadModels, hierarchy: Hierarchy, file: str, where: str, base: Path
-) -> tuple[list[ModelRecord], list[Problem]]:
-    """The saved models ``load`` names that fit ``hierarchy``, and notes on the rest.
-
-    Models named in ``load.subtasks`` must all fit (ProblemsError else).  From a whole
-    folder, the ones that do not fit are dropped, each with a note saying why, unless none
-    fits.  A note also warns of counts made with another ``m`` than the loading learner's.
-    """
-    folder = Path(load.folder)
-    if not folder.is_absolute() and not folder.exists():
 def loadable(
     records: list[ModelRecord], hierarchy: Hierarchy, registry: Any, file: str, where: str
 ) -> None:
@@ -529,6 +518,17 @@ def loadable(
         raise ProblemsError(problems)
 
 
+def load_model_records(
+    load: LoadModels, hierarchy: Hierarchy, file: str, where: str, base: Path
+) -> tuple[list[ModelRecord], list[Problem]]:
+    """The saved models ``load`` names that fit ``hierarchy``, and notes on the rest.
+
+    Models named in ``load.subtasks`` must all fit (ProblemsError else).  From a whole
+    folder, the ones that do not fit are dropped, each with a note saying why, unless none
+    fits.  A note also warns of counts made with another ``m`` than the loading learner's.
+    """
+    folder = Path(load.folder)
+    if not folder.is_absolute() and not folder.exists():
         folder = base / folder
     records = read_model_folder(folder, load.subtasks, file, where)
     fit, problems = check_records(records, hierarchy, named=load.subtasks is not None)
@@ -588,6 +588,8 @@ def attach_models(
             agent.loaded, agent.load_notes = load_model_records(
                 load, agent.hierarchy, file, where, Path.cwd()
             )
+            if registry is not None:
+                loadable(agent.loaded, agent.hierarchy, registry, file, where)
         except ProblemsError as err:
             problems.extend(err.problems)
             continue
@@ -599,8 +601,6 @@ def attach_models(
 
 def _unique(problems: list[Problem]) -> list[Problem]:
     return list(dict.fromkeys(problems))
-            if registry is not None:
-                loadable(agent.loaded, agent.hierarchy, registry, file, where)
 
 
 def _resolve_pretrain(
