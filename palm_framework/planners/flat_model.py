@@ -32,6 +32,11 @@ PyRow = tuple[tuple[int, float, tuple[tuple[int, float], ...]], ...]
 
 #: Rows read with more outcomes than this at once go straight to the arrays.
 BULK_OUTCOMES = 2048
+#: Ids below this many times the store's size (plus a floor) map to slots by a table.
+_TABLE_SLACK = 4
+_TABLE_FLOOR = 65536
+#: From this many states on, reachability is searched in numpy, a layer at a time.
+BULK_STATES = 4096
 
 
 class _Grow:
@@ -77,8 +82,8 @@ class FlatModel:
         self.ids: list[int] = []  # slot -> state id
         self.slot_of: dict[int, int] = {}
         self.fresh = bytearray()  # per slot: its row matches the model
-        #: per slot, its distinct real successors' slots
-        self.succ: list[tuple[int, ...]] = []
+        #: per slot, its distinct real successors' slots (None: not made yet)
+        self.succ: list[tuple[int, ...] | None] = []
         #: per slot, its Python row (None: only in the arrays)
         self.rows: list[PyRow | None] = []
         self._unsynced: dict[int, None] = {}  # slots whose arrays lag their Python row
@@ -88,6 +93,8 @@ class FlatModel:
         self.nxt, self.weight = _Grow(np.int64), _Grow(np.float64)
         self._live_pairs = 0
         self._col_of = np.full(1, -1, dtype=np.int64)
+        self._table = np.full(0, -1, dtype=np.int64)  # id -> slot, for small ids (see slots)
+        self._tabled = 0  # slots the table knows
         #: per slot, what ``outcomes`` returned when its row was read (models without arrays)
         self.read: dict[int, tuple[tuple[int, ...], tuple[object, ...]]] = {}
 
@@ -109,18 +116,52 @@ class FlatModel:
 
     def slots(self, ids: np.ndarray) -> np.ndarray:
         """The slot of each state id (made where missing), for many ids at once."""
+        ids = np.asarray(ids, dtype=np.int64)
+        if len(ids) > 256 and int(ids.max()) < _TABLE_SLACK * (len(self.ids) + len(ids)) + (
+            _TABLE_FLOOR
+        ):
+            return self._slots_by_table(ids)
         slot_of = self.slot_of
         listed = ids.tolist()
         new = [x for x in dict.fromkeys(listed) if x not in slot_of]
         if new:
-            start, n = len(self.ids), len(new)
-            slot_of.update(zip(new, range(start, start + n), strict=True))
-            self.ids.extend(new)
-            self.fresh.extend(bytes(n))
-            self.succ.extend([()] * n)
-            self.rows.extend([()] * n)
+            self._add(new)
         get = slot_of.__getitem__
         return np.fromiter(map(get, listed), np.int64, len(listed))
+
+    def _add(self, new: list[int]) -> None:
+        """Give slots to these new state ids, in order."""
+        start, n = len(self.ids), len(new)
+        self.slot_of.update(zip(new, range(start, start + n), strict=True))
+        self.ids.extend(new)
+        self.fresh.extend(bytes(n))
+        self.succ.extend([()] * n)
+        self.rows.extend([()] * n)
+
+    def _slots_by_table(self, ids: np.ndarray) -> np.ndarray:
+        """:meth:`slots` through a table id -> slot (ids are small integers)."""
+        top = int(ids.max())
+        table = self._table
+        if len(table) <= top:
+            table = np.full(max(top + 1, 2 * len(table)), -1, dtype=np.int64)
+            table[: len(self._table)] = self._table
+            self._table = table
+        if self._tabled < len(self.ids):  # slots made one by one since the table was used
+            made = np.asarray(self.ids[self._tabled :], dtype=np.int64)
+            fits = made < len(table)
+            table[made[fits]] = np.arange(self._tabled, len(self.ids))[fits]
+            self._tabled = len(self.ids)
+        found = table[ids]
+        missing = found < 0
+        if missing.any():
+            mark = np.zeros(top + 1, dtype=bool)
+            mark[ids[missing]] = True
+            new = np.flatnonzero(mark)
+            table[new] = np.arange(len(self.ids), len(self.ids) + len(new))
+            self._add(new.tolist())
+            self._tabled = len(self.ids)
+            found = table[ids]
+        return found
 
     def forget_rows(self, ids: Sequence[int] | None) -> None:
         """Mark the rows of these states (all, for None) as to be read again."""
@@ -200,15 +241,22 @@ class FlatModel:
         nxt[real] = self.slots(nxt_ids[real])
         action = np.asarray(arrays.action, dtype=np.int64)
         self._store(slots, pair_start, action, reward, outcome_start, nxt, weight)
-        # Each state's distinct real successors, for the reachability search.
-        ends = outcome_start[pair_start].tolist()
-        nxt_list = nxt.tolist()
-        succ, rows, fresh, unsynced = self.succ, self.rows, self.fresh, self._unsynced
-        for i, at in enumerate(slots.tolist()):
-            succ[at] = tuple(dict.fromkeys(y for y in nxt_list[ends[i] : ends[i + 1]] if y >= 0))
-            rows[at] = None
-            fresh[at] = 1
-            unsynced.pop(at, None)
+        # No Python row or successor tuple: both are made from the arrays if asked for.
+        first, n = int(slots[0]) if len(slots) else 0, len(slots)
+        if n and int(slots[-1]) == first + n - 1 and bool((np.diff(slots) == 1).all()):
+            self.succ[first : first + n] = [None] * n  # a run of slots, as a cold read gives
+            self.rows[first : first + n] = [None] * n
+            self.fresh[first : first + n] = b"\x01" * n
+        else:
+            succ, rows, fresh = self.succ, self.rows, self.fresh
+            for at in slots.tolist():
+                succ[at] = None
+                rows[at] = None
+                fresh[at] = 1
+        unsynced = self._unsynced
+        if unsynced:
+            for at in slots.tolist():
+                unsynced.pop(at, None)
 
     def _store(
         self,
@@ -318,7 +366,12 @@ class FlatModel:
 
     def reachable(self, roots: Sequence[int], refresh: Callable[[list[int]], None]) -> list[int]:
         """Slots reachable from ``roots`` (theirs first); ``refresh`` is called, a batch at a
-        time, on the reached slots whose rows are not fresh, before they are expanded."""
+        time, on the reached slots whose rows are not fresh, before they are expanded.
+
+        A Python breadth-first search while the store is small; a layer at a time in numpy
+        once it holds :data:`BULK_STATES` states."""
+        if len(self.ids) >= BULK_STATES:
+            return self._reachable_arrays(roots, refresh)
         order = list(dict.fromkeys(roots))
         seen = set(order)
         pos = 0
@@ -331,19 +384,56 @@ class FlatModel:
                 if not fresh[x]:
                     deferred.append(x)
                     continue
-                for y in succ[x]:
+                nexts = succ[x]
+                if nexts is None:  # read in bulk: search the arrays instead
+                    return self._reachable_arrays(roots, refresh)
+                for y in nexts:
                     if y not in seen:
                         seen.add(y)
                         order.append(y)
             if not deferred:
                 return order
             refresh(deferred)
+            if len(self.ids) >= BULK_STATES:  # it grew large: go on in numpy
+                return self._reachable_arrays(roots, refresh)
             succ = self.succ
             for x in deferred:
-                for y in succ[x]:
+                nexts = succ[x]
+                if nexts is None:
+                    return self._reachable_arrays(roots, refresh)
+                for y in nexts:
                     if y not in seen:
                         seen.add(y)
                         order.append(y)
+
+    def _reachable_arrays(
+        self, roots: Sequence[int], refresh: Callable[[list[int]], None]
+    ) -> list[int]:
+        """:meth:`reachable` by layers over the arrays."""
+        order = np.asarray(list(dict.fromkeys(roots)), dtype=np.int64)
+        parts = [order]
+        frontier = order
+        seen = np.zeros(len(self.ids), dtype=bool)
+        seen[frontier] = True
+        while len(frontier):
+            fresh = np.frombuffer(self.fresh, dtype=np.uint8)
+            stale = frontier[fresh[frontier] == 0]
+            if len(stale):
+                refresh(stale.tolist())
+            self._sync()
+            self._fit()
+            if len(seen) < len(self.ids):
+                seen = np.concatenate([seen, np.zeros(len(self.ids) - len(seen), dtype=bool)])
+            pairs = ranges(self.p_lo.data[frontier], self.p_hi.data[frontier])
+            nxt = self.nxt.data[ranges(self.o_lo.data[pairs], self.o_hi.data[pairs])]
+            nxt = nxt[nxt >= 0]
+            nxt = nxt[~seen[nxt]]
+            mark = np.zeros(len(seen), dtype=bool)
+            mark[nxt] = True
+            frontier = np.flatnonzero(mark)
+            seen[frontier] = True
+            parts.append(frontier)
+        return np.concatenate(parts).tolist()
 
     # ------------------------------------------------------------------ sweeping
 
@@ -353,11 +443,19 @@ class FlatModel:
         self._sync()
         self._fit()
         slots = np.array(order, dtype=np.int64)
+        if len(slots) > 4096:  # columns in store order: the gathers below run in sequence
+            where = np.empty(len(self.ids), dtype=np.int64)
+            where[slots] = np.arange(len(slots))
+            slots = np.sort(slots)
+            position = where[slots]
+        else:
+            position = np.arange(len(slots))
         lo, hi = self.p_lo.data[slots], self.p_hi.data[slots]
         counts = hi - lo
-        active = np.flatnonzero(counts)
-        if len(active) < len(slots):
-            slots, lo, hi, counts = slots[active], lo[active], hi[active], counts[active]
+        has = np.flatnonzero(counts)
+        active = position[has]
+        if len(has) < len(slots):
+            slots, lo, hi, counts = slots[has], lo[has], hi[has], counts[has]
         col_of = self._columns()
         col_of[slots] = np.arange(len(slots))
         ends = np.cumsum(counts)

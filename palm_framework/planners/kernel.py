@@ -58,6 +58,8 @@ class SweepMatrix:
     reward: np.ndarray  # float64 expected immediate reward of each pair
     starts: np.ndarray  # int64 first pair of each column (every column has a pair)
     _entry_row: np.ndarray | None = field(default=None, repr=False)  # pair of each entry
+    _csr: tuple[np.ndarray, np.ndarray] | None = field(default=None, repr=False)
+    _padded: tuple[np.ndarray, np.ndarray, int] | bool | None = field(default=None, repr=False)
 
     @property
     def n_pairs(self) -> int:
@@ -75,12 +77,60 @@ class SweepMatrix:
         """``W v``, each row summed in entry order from 0 (so bitwise the same either way)."""
         n = len(self.reward)
         if len(self.data) >= CSR_MIN_ENTRIES:
+            indices = self._indices32()
             out = np.zeros(n)
-            _csr_matvec()(n, len(v), self.indptr, self.indices, self.data, v, out)
+            _csr_matvec()(n, len(v), self._csr[0], indices, self.data, v, out)  # type: ignore[index]
             return out
         if self._entry_row is None:
             self._entry_row = np.repeat(np.arange(n), np.diff(self.indptr))
         return np.bincount(self._entry_row, weights=self.data * v[self.indices], minlength=n)
+
+    def best(self, v: np.ndarray) -> np.ndarray:
+        """Per column, the largest of its pairs' ``W v + r``: one sweep's new values.
+
+        Large systems multiply a copy whose rows are padded to the same number per column
+        (empty rows worth ``-inf``), so that the per-column maximum runs over strided
+        columns of ``q`` instead of ``np.maximum.reduceat`` (several times slower); the same
+        entries in the same order, so the same bits."""
+        if len(self.data) < CSR_MIN_ENTRIES or self._padded is False:
+            return np.maximum.reduceat(self.q(v), self.starts)
+        if self._padded is None:
+            self._padded = self._pad()
+            if self._padded is False:
+                return np.maximum.reduceat(self.q(v), self.starts)
+        indptr, reward, width = self._padded
+        out = np.zeros(len(reward))
+        _csr_matvec()(len(out), len(v), indptr, self._indices32(), self.data, v, out)
+        out += reward
+        table = out.reshape(-1, width)
+        new = table[:, 0].copy()
+        for r in range(1, width):
+            np.maximum(new, table[:, r], out=new)
+        return new
+
+    def _pad(self) -> tuple[np.ndarray, np.ndarray, int] | bool:
+        """Row pointers and rewards with every column given ``width`` rows, or False where
+        that would add more than half again as many rows."""
+        counts = np.diff(np.append(self.starts, self.n_pairs))
+        width = int(counts.max())
+        if width * self.n_cols > 1.5 * self.n_pairs + 64:
+            return False
+        rank = np.arange(self.n_pairs) - np.repeat(self.starts, counts)
+        at = np.repeat(np.arange(self.n_cols) * width, counts) + rank
+        per_row = np.zeros(width * self.n_cols, dtype=np.int64)
+        per_row[at] = np.diff(self.indptr)
+        indptr = np.zeros(width * self.n_cols + 1, dtype=self._indices32().dtype)
+        np.cumsum(per_row, out=indptr[1:])
+        reward = np.full(width * self.n_cols, -np.inf)
+        reward[at] = self.reward
+        return indptr, reward, width
+
+    def _indices32(self) -> np.ndarray:
+        """The CSR form with 32-bit indices where they fit (less to read per entry)."""
+        if self._csr is None:
+            index = np.int32 if len(self.data) < 2**31 and self.n_cols < 2**31 else np.int64
+            self._csr = (self.indptr.astype(index), self.indices.astype(index))
+        return self._csr[1]
 
     def rows(self, cols: np.ndarray) -> SweepMatrix:
         """The part of the system whose pairs belong to ``cols`` (columns stay numbered as
@@ -140,11 +190,11 @@ def sweep(
     if m.n_cols == 0:
         return SweepResult(v, 0, 0.0, True)
     part, cols = m, None
-    maximum = np.maximum.reduceat
     while sweeps < max_sweeps:
-        new = maximum(part.q(v), part.starts)
+        new = part.best(v)
         old = v if cols is None else v[cols]
-        delta = float(np.abs(new - old).max())
+        change = new - old
+        delta = max(float(change.max()), -float(change.min()))
         sweeps += 1
         if cols is None:
             v = new
@@ -154,7 +204,10 @@ def sweep(
             converged = True
             break
         if sweeps == 1 and m.n_cols >= restrict_min:
-            cols = ancestors(m, np.flatnonzero(new != old))
+            moved = np.flatnonzero(new != old)
+            if 2 * len(moved) > m.n_cols:  # it could not save even half: sweep everything
+                continue
+            cols = ancestors(m, moved)
             if len(cols) < m.n_cols:
                 part = m.rows(cols)
             else:
