@@ -438,6 +438,7 @@ def _run_claimed(
         read_rows,
         run_experiment,
         summarize,
+        summarize_evaluation,
         units_of,
     )
 
@@ -488,7 +489,14 @@ def _run_claimed(
         print(f"error: {err}; {_kept(out)}", file=sys.stderr)
         return err.exit_code
     last = min(spec.summary_episodes, spec.episodes)
-    print(format_summary(summarize(read_rows(path), last), last))
+    rows = read_rows(path)
+    print(format_summary(summarize(rows, last), last))
+    if spec.evaluate is not None:
+        title = (
+            "evaluation episodes (learning frozen, greedy) after the final "
+            f"{last} learning episodes, 95% confidence intervals"
+        )
+        print(format_summary(summarize_evaluation(rows, spec.episodes, last), last, title))
     print(f"episodes: {path}")
     for line in _write_results(out, plot=not args.no_plot):
         print(line)

@@ -321,3 +321,172 @@ def test_failure_written_in_the_hierarchy_splits_terminated(tmp_path: Path) -> N
     late = rows[-20:]
     assert sum(float(r["reward"]) > 0 for r in late) >= 16
     assert all(int(r["steps"]) <= 50 for r in rows)
+
+
+# --------------------------------------------------------------------------- run features
+
+
+class Toll(gymnasium.Env):
+    """From cell 0: ``a0`` pays a toll of -10 and lands on the goal (cell 3) at once; ``a1``
+    walks one cell for -1.  Under pseudo-rewards alone the toll is the fastest way to the
+    goal; under the task's reward it costs more than the walk."""
+
+    def __init__(self) -> None:
+        self.action_space = gymnasium.spaces.Discrete(2)
+        self.observation_space = gymnasium.spaces.Discrete(4)
+
+    def reset(self, *, seed=None, options=None):
+        super().reset(seed=seed)
+        self.cell = 0
+        return self.cell, {}
+
+    def step(self, action):
+        if action == 0 and self.cell == 0:
+            self.cell, reward = 3, -10.0
+        else:
+            self.cell, reward = min(self.cell + 1, 3), -1.0
+        return self.cell, reward, self.cell == 3, False, {}
+
+
+gymnasium.register("PalmTestToll-v0", entry_point=Toll, max_episode_steps=20)
+
+TOLL_HIERARCHY = {
+    "name": "toll-flat",
+    "domain": "gym:PalmTestToll-v0",
+    "root": "root",
+    "defaults": {"learner": {"name": "rmax", "params": {"m": 1, "vmax": 20}}},
+    "subtasks": {
+        "root": {"state": "*", "children": [{"task": "a0"}, {"task": "a1"}]},
+    },
+}
+
+
+def test_reward_task_optimises_the_environments_penalties(tmp_path: Path) -> None:
+    path = tmp_path / "toll.json"
+    path.write_text(json.dumps(TOLL_HIERARCHY), encoding="utf-8")
+    task_reward = {"subtasks": {"root": {"reward": "task"}}}
+    data = {
+        "name": "toll",
+        "domain": "gym:PalmTestToll-v0",
+        "agents": [
+            {"label": "pseudo", "hierarchy": str(path)},
+            {"label": "task", "hierarchy": str(path), "overrides": task_reward},
+        ],
+        "trials": 1,
+        "episodes": 15,
+    }
+    rows = _rows(tmp_path, data)
+    last = {r["agent"]: float(r["reward"]) for r in rows if r["episode"] == "15"}
+    assert last == {"pseudo": -10.0, "task": -3.0}
+    assert "evaluation" not in rows[0] and "optimum" not in rows[0]  # the columns of old
+
+
+def test_discounted_reward_of_a_child() -> None:
+    from palm_framework.agent.palm import _discounted
+
+    assert _discounted([-1.0], 0.5) == -1.0
+    assert _discounted([-1.0, -1.0, 20.0], 0.5) == -1.0 - 0.5 + 5.0
+
+
+def test_sampled_starts_are_shared_and_scored_against_their_optimum(tmp_path: Path) -> None:
+    data = {
+        "name": "gym-taxi-starts",
+        "domain": "gym:Taxi-v4",
+        "starts": "sample",
+        "agents": [
+            {"label": "et", "hierarchy": "gym-taxi-et"},
+            {"label": "q", "kind": "qlearning", "params": {"learning_rate": 0.1}},
+        ],
+        "trials": 1,
+        "episodes": 250,
+    }
+    rows = _rows(tmp_path, data)
+    env = gymnasium.make("Taxi-v4")
+    values = optimal_values(env.unwrapped.P)
+    starts = {
+        round(float(values[s]), 10) for s in np.flatnonzero(env.unwrapped.initial_state_distrib)
+    }
+    et = [r for r in rows if r["agent"] == "et"]
+    q = [r for r in rows if r["agent"] == "q"]
+    assert [r["optimum"] for r in et] == [r["optimum"] for r in q]  # the same starts
+    assert {float(r["optimum"]) for r in et} <= starts and len({r["optimum"] for r in et}) > 5
+    regret = [float(r["optimum"]) - float(r["reward"]) for r in et[-50:]]
+    assert min(regret) >= 0.0 and float(np.mean(regret)) < 0.5  # dry Taxi: no luck to have
+
+
+def test_sampled_starts_on_a_built_in_domain(tmp_path: Path) -> None:
+    data = {
+        "name": "taxi-small-starts",
+        "domain": "taxi",
+        "options": {"layout": "small"},
+        "starts": "sample",
+        "agents": [{"label": "flat", "hierarchy": "taxi-flat"}],
+        "trials": 1,
+        "episodes": 60,
+    }
+    rows = _rows(tmp_path, data)
+    assert len({r["optimum"] for r in rows}) > 3  # starts among the reachable states
+    late = rows[-10:]
+    assert all(r["reached_goal"] == "1" for r in late)
+    assert all(float(r["reward"]) <= float(r["optimum"]) + 1e-9 for r in rows)
+
+
+def test_evaluation_episodes_are_frozen_greedy_and_apart(tmp_path: Path) -> None:
+    lake = {
+        "name": "lake",
+        "domain": "gym:FrozenLake-v1",
+        "agents": [
+            {"label": "flat", "hierarchy": "gym-frozenlake"},
+            {"label": "q", "kind": "qlearning", "params": {"learning_rate": 0.1}},
+        ],
+        "trials": 1,
+        "episodes": 40,
+    }
+    plain = _rows(tmp_path, lake, "plain")
+    evaluated = _rows(tmp_path, {**lake, "evaluate": {"every": 20, "episodes": 3}}, "evaluated")
+    for agent in ("flat", "q"):
+        mine = [r for r in evaluated if r["agent"] == agent]
+        flags = [(r["episode"], r["evaluation"]) for r in mine if r["episode"] in ("20", "21")]
+        assert flags == [("20", "0"), ("20", "1"), ("20", "1"), ("20", "1"), ("21", "0")]
+        assert len([r for r in mine if r["evaluation"] == "1"]) == 6
+    # Q-learning's evaluation neither learns nor draws from its generator: its learning
+    # episodes are those of the run without evaluation
+    learning = [r for r in evaluated if r["agent"] == "q" and r["evaluation"] == "0"]
+    assert _untimed([{k: v for k, v in r.items() if k != "evaluation"} for r in learning]) == (
+        _untimed([r for r in plain if r["agent"] == "q"])
+    )
+    # summaries and plots read the learning episodes; the evaluation ones apart
+    from palm_framework.experiments.run_folder import read_run
+    from palm_framework.experiments.runner import summarize, summarize_evaluation
+
+    run = read_run(tmp_path / "evaluated")
+    assert len(run.rows) == 80 and len(run.evaluation) == 12
+    assert [s.episodes for s in summarize(evaluated, 10)] == [10, 10]
+    assert [s.episodes for s in summarize_evaluation(evaluated, 40, 10)] == [3, 3]
+    from palm_framework.experiments.plot import evaluation_curves, plot_run
+
+    rounds = evaluation_curves(run.evaluation, run.labels, "reward")
+    assert [c.episodes for c in rounds] == [[20, 40], [20, 40]]
+    plot_run(run)
+    assert (tmp_path / "evaluated" / "plot-evaluation.png").is_file()
+
+
+def test_a_resumed_run_keeps_its_evaluation_rows(tmp_path: Path) -> None:
+    from palm_framework.experiments.resume import finished_trials
+    from palm_framework.experiments.runner import columns_of
+
+    data = {
+        "name": "lake",
+        "domain": "gym:FrozenLake-v1",
+        "starts": "sample",
+        "evaluate": {"every": 5, "episodes": 2},
+        "agents": [{"label": "q", "kind": "qlearning"}],
+        "trials": 2,
+        "episodes": 10,
+    }
+    rows, experiment = _run(tmp_path, data)
+    assert columns_of(experiment)[-2:] == ("evaluation", "optimum")
+    assert len(rows) == 2 * (10 + 4)
+    done = finished_trials(tmp_path / "run" / "episodes.csv", experiment, columns_of(experiment))
+    assert done.units == {("q", 0), ("q", 1)} and done.dropped_rows == 0
+    assert done.rows == rows

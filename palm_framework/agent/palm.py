@@ -161,6 +161,10 @@ class PalmAgent(BaseAgent):
         self._stack: list[str] = []
         #: called after every primitive step with (subtask stack, action, new state, reward)
         self.on_step: StepObserver | None = None
+        #: False in evaluation episodes: no model learns from what happens
+        self.learning = True
+        #: the environment's reward of each primitive step of the episode ("reward": "task")
+        self._step_rewards: list[float] = []
 
     # models -----------------------------------------------------------------------------
 
@@ -206,6 +210,7 @@ class PalmAgent(BaseAgent):
     def play(self, state: State, episode: Episode) -> State:
         """Run the root subtask from ``state`` (one episode of the shared loop)."""
         self._episode = episode
+        self._step_rewards = []
         self._stack = [self.grounder.root.label]
         state, *_ = self._run(self.grounder.root, state)
         return state
@@ -232,6 +237,7 @@ class PalmAgent(BaseAgent):
         task, episode = self.task, self._episode
         assert episode is not None
         wait = self.settings.wait_for_children
+        task_reward = node.spec.reward == "task"
         total_k, all_known = 0, True
         sid, ending, offered = self._observe(node, model, state)
         while True:
@@ -256,8 +262,10 @@ class PalmAgent(BaseAgent):
             ref = offered.get(aid)
             if ref is None:
                 raise planner_fault(node, state, f"chose {aid!r}, which is not offered here")
+            first_step = len(self._step_rewards)
             if ref.action is not None:
-                state, _, _ = episode.step(state, ref.action, self._stack)
+                state, reward, _ = episode.step(state, ref.action, self._stack)
+                self._step_rewards.append(reward)
                 exit_, k, child_known = None, 1, True
             else:
                 self._stack.append(ref.subtask.label)  # type: ignore[union-attr]
@@ -268,13 +276,17 @@ class PalmAgent(BaseAgent):
             if exit_ is Exit.CAPPED or k == 0:
                 sid = next_sid
                 continue  # a truncated option is no sample of its outcome
-            if child_known or not wait:
+            if not self.learning:
+                pass  # an evaluation episode: nothing is learned
+            elif child_known or not wait:
                 if ending is Ending.GOAL:
                     r = rewards.goal
                 elif ending is Ending.FAILURE:
                     r = rewards.failure
                 else:
                     r = rewards.step
+                if task_reward:
+                    r += _discounted(self._step_rewards[first_step:], model.gamma)
                 all_known = learner.update(sid, aid, next_sid, r, k) and all_known
             else:
                 all_known = False
@@ -292,6 +304,17 @@ class PalmAgent(BaseAgent):
             known = sum(model.learner.is_known(s, a) for s, a in pairs)
             out[model_label(model.key)] = known / len(pairs) if pairs else 1.0
         return out
+
+
+def _discounted(rewards: list[float], gamma: float) -> float:
+    """The rewards of a child's steps as one SMDP reward: ``sum(gamma**i * r_i)``."""
+    if len(rewards) == 1:
+        return rewards[0]
+    total, weight = 0.0, 1.0
+    for reward in rewards:
+        total += weight * reward
+        weight *= gamma
+    return total
 
 
 def labels(models: Iterable[SubtaskModel]) -> list[str]:

@@ -14,7 +14,7 @@ a union discriminated by ``kind``, each entry checked against its kind's model.
 from __future__ import annotations
 
 import re
-from typing import Annotated, Any
+from typing import Annotated, Any, Literal
 
 from pydantic import AfterValidator, BaseModel, ConfigDict, Field
 
@@ -48,6 +48,7 @@ class SubtaskOverride(StrictSettings):
     planner: PluginChoice | None = None
     learner: PluginChoice | None = None
     pseudo_rewards: PseudoRewardSpec | None = None
+    reward: Literal["pseudo", "task"] | None = None
     gamma: float | None = Field(None, gt=0.0, le=1.0)
 
 

@@ -89,6 +89,8 @@ class QLearningAgent(BaseAgent):
         self._actions: dict[State, tuple[Action, ...]] = {}
         #: called after every step with (["q-learning"], action, new state, reward)
         self.on_step: StepObserver | None = None
+        #: False in evaluation episodes: greedy, and the table is left as it is
+        self.learning = True
 
     def q_values(self, state: State) -> np.ndarray:
         """The current Q-values of ``state``'s actions, in ``task.actions(state)`` order."""
@@ -119,13 +121,16 @@ class QLearningAgent(BaseAgent):
             q = self.q_values(state)
             if len(q) == 0:
                 break
-            a = self._choose(q)
+            # greedy in an evaluation episode, the first of ties: it draws nothing from the
+            # agent's generator, so learning goes on as if it had not happened
+            a = self._choose(q) if self.learning else int(np.argmax(q))
             episode.decided(began)
             action = self._actions[state][a]
             nxt, reward, terminal = episode.step(state, action, _STACK)
             after = None if terminal else self.q_values(nxt)
             ahead = float(after.max()) if after is not None and len(after) else 0.0
-            q[a] += alpha * (reward + gamma * ahead - q[a])
+            if self.learning:
+                q[a] += alpha * (reward + gamma * ahead - q[a])
             state = nxt
         return state
 

@@ -206,6 +206,8 @@ class RMaxQAgent(BaseAgent):
         self._stack: list[str] = []
         #: called after every primitive step with (subtask stack, action, new state, reward)
         self.on_step: StepObserver | None = None
+        #: False in evaluation episodes: the primitive models learn nothing
+        self.learning = True
 
     def play(self, state: State, episode: Episode) -> State:
         """Run the root subtask from ``state`` (one episode of the shared loop)."""
@@ -232,7 +234,8 @@ class RMaxQAgent(BaseAgent):
             if ref.action is not None:
                 state, reward, _ = episode.step(state, ref.action, self._stack)
                 nxt = primitives.intern(state)
-                primitives.update(sid, ref.action, nxt, reward)
+                if self.learning:
+                    primitives.update(sid, ref.action, nxt, reward)
                 sid = nxt
             else:
                 self._stack.append(ref.subtask.label)  # type: ignore[union-attr]

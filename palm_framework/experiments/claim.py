@@ -156,7 +156,7 @@ def claimed_run(
     the task, a folder another run holds, a new run into a folder that holds files, a resume
     whose inputs changed, and models that would replace a trial's models.
     """
-    from palm_framework.experiments.runner import COLUMNS, model_folder, units_of
+    from palm_framework.experiments.runner import columns_of, model_folder, units_of
 
     check_run_size(experiment)
     check_model_objects(experiment)
@@ -167,7 +167,7 @@ def claimed_run(
             note = check_inputs(out, inputs_of(experiment, registry, out))
             if note is not None:
                 warn(note)
-            finished = finished_trials(out / "episodes.csv", experiment, COLUMNS)
+            finished = finished_trials(out / "episodes.csv", experiment, columns_of(experiment))
         else:
             check_new_run_folder(out, runnable_spec(experiment), force)
         if save_models is not None:

@@ -40,6 +40,7 @@ from palm_framework.agent.spec import (
 )
 from palm_framework.agent.spec import safe_name as _safe_name
 from palm_framework.errors import Problem, ProblemsError, json_path, problems_from_validation
+from palm_framework.experiments.evaluation import Evaluate
 from palm_framework.hierarchy.loader import (
     MAX_MAGNITUDE,
     Hierarchy,
@@ -93,6 +94,16 @@ class ExperimentSpec(StrictModel):
     seed: int = Field(0, ge=0)
     summary_episodes: int = Field(
         50, ge=1, description="How many final episodes the printed summary averages."
+    )
+    starts: Literal["task", "sample"] = Field(
+        "task",
+        description="task: every episode of a trial starts from the task's start; sample: "
+        "a fresh start each episode (the same sequence for every agent of a trial).",
+    )
+    evaluate: Evaluate | None = Field(
+        None,
+        description="Evaluation episodes, learning frozen and greedy, every N learning "
+        "episodes; reported apart (column 'evaluation').",
     )
     sweep: dict[str, Any] | None = Field(
         None,

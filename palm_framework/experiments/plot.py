@@ -44,9 +44,9 @@ FONT_POINTS = 7
 
 
 def default_metric(domain: str) -> Metric:
-    """Reward for Taxi (its rewards tell a good episode from a bad one), steps otherwise
-    (Cleanup's and most domains' reward is a constant per step)."""
-    return "reward" if domain.lower().startswith("taxi") else "steps"
+    """Reward for Taxi and Gymnasium's envs (their rewards tell a good episode from a bad
+    one), steps otherwise (Cleanup's and most domains' reward is a constant per step)."""
+    return "reward" if domain.lower().startswith(("taxi", "gym:")) else "steps"
 
 
 def axis_label(metric: Metric, view: View, window: int = 1) -> str:
@@ -109,6 +109,28 @@ def curves(
                 [p.half_width for p in points],
                 len(trials),
             )
+        )
+    return out
+
+
+def evaluation_curves(rows: list[dict[str, str]], labels: list[str], metric: Metric) -> list[Curve]:
+    """Per agent, each evaluation round's mean ``metric`` per episode (``"evaluate"`` rows),
+    at the learning episode the round follows, averaged over the trials."""
+    out = []
+    for agent in labels:
+        rounds: dict[int, dict[int, list[float]]] = {}
+        for row in rows:
+            if row["agent"] == agent:
+                value = float(row[metric]) * (1000.0 if metric == "seconds" else 1.0)
+                rounds.setdefault(int(row["episode"]), {}).setdefault(int(row["trial"]), [])
+                rounds[int(row["episode"])][int(row["trial"])].append(value)
+        if not rounds:
+            continue
+        episodes = sorted(rounds)
+        points = [mean_ci([statistics.fmean(v) for v in rounds[e].values()]) for e in episodes]
+        trials = max(len(r) for r in rounds.values())
+        out.append(
+            Curve(agent, episodes, [p.mean for p in points], [p.half_width for p in points], trials)
         )
     return out
 
@@ -213,4 +235,10 @@ def plot_run(
     lines = curves(run.rows, run.labels, metric, view, window)
     trials = max((c.trials for c in lines), default=0)
     title = f"{run.name}: mean of {trials} trials, 95% band"
-    return draw(lines, metric, title, out or run.folder / "plot.png", view, window, log)
+    path = draw(lines, metric, title, out or run.folder / "plot.png", view, window, log)
+    if run.evaluation:  # evaluation episodes, apart: beside the plot, "-evaluation" added
+        rounds = evaluation_curves(run.evaluation, run.labels, metric)
+        title = f"{run.name}: evaluation (learning frozen), {trials} trials"
+        beside = path.with_name(f"{path.stem}-evaluation{path.suffix or '.png'}")
+        draw(rounds, metric, title, beside, "episode", 1, log)
+    return path

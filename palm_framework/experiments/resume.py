@@ -17,6 +17,7 @@ from pathlib import Path
 
 from palm_framework.errors import Problem, ProblemsError
 from palm_framework.experiments.config import Experiment, agent_trials
+from palm_framework.experiments.evaluation import is_evaluation
 from palm_framework.hierarchy.loader import MAX_MAGNITUDE, read_bytes
 
 #: How each number column of episodes.csv parses.
@@ -63,8 +64,10 @@ def finished_trials(path: Path, experiment: Experiment, columns: tuple[str, ...]
     labels = [a.spec.label for a in experiment.agents]
     trials = {a.spec.label: agent_trials(experiment, a) for a in experiment.agents}
     episodes = experiment.spec.episodes
+    evaluate = getattr(experiment.spec, "evaluate", None)
+    evaluations = (episodes // evaluate.every) * evaluate.episodes if evaluate else 0
     # No row of this experiment is longer than ROW_BYTES: a larger file is not its own.
-    limit = HEADER_BYTES + ROW_BYTES * episodes * sum(trials.values())
+    limit = HEADER_BYTES + ROW_BYTES * (episodes + evaluations) * sum(trials.values())
     raw = read_bytes(path, limit)
     try:
         text = raw.decode("utf-8")
@@ -113,13 +116,15 @@ def finished_trials(path: Path, experiment: Experiment, columns: tuple[str, ...]
         groups.setdefault(unit, []).append(row)
     kept: dict[Unit, list[dict[str, str]]] = {}
     for unit, rows in groups.items():
-        numbers = sorted(int(r["episode"]) for r in rows)
+        numbers = sorted(int(r["episode"]) for r in rows if not is_evaluation(r))
         if (
             unit[0] in labels
             and 0 <= unit[1] < trials[unit[0]]
             and numbers == list(range(1, episodes + 1))
+            and len(rows) - len(numbers) == evaluations
         ):
-            kept[unit] = sorted(rows, key=lambda r: int(r["episode"]))
+            # stable: a round's evaluation rows keep their order, after its learning row
+            kept[unit] = sorted(rows, key=lambda r: (int(r["episode"]), is_evaluation(r)))
     order = sorted(kept, key=lambda u: (labels.index(u[0]), u[1]))
     rows = [r for unit in order for r in kept[unit]]
     return Finished(rows, set(kept), total - len(rows))

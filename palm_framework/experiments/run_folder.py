@@ -9,11 +9,12 @@ from __future__ import annotations
 import csv
 import io
 import json
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 from palm_framework.errors import Problem, ProblemsError, shown_text
+from palm_framework.experiments.evaluation import evaluation_rows, learning_rows
 from palm_framework.experiments.resume import HEADER_BYTES, ROW_BYTES, bad_cell
 from palm_framework.hierarchy.loader import MAX_MAGNITUDE, read_bytes
 from palm_framework.limits import current
@@ -29,7 +30,9 @@ class RunFolder:
     labels: list[str]  # the agents in the experiment's order
     episodes: int
     summary_episodes: int
-    rows: list[dict[str, str]]
+    rows: list[dict[str, str]]  # the learning episodes'
+    #: the evaluation episodes' rows (``"evaluate"``), read apart from the learning ones
+    evaluation: list[dict[str, str]] = field(default_factory=list)
 
 
 def experiment_json(folder: Path, flag: str = "") -> dict[str, Any]:
@@ -64,7 +67,8 @@ def read_run(folder: Path) -> RunFolder:
     path = folder / "episodes.csv"
     if not path.is_file():
         raise ProblemsError([Problem(str(folder), "", "no episodes.csv: the run wrote no rows")])
-    rows = _checked_rows(path)
+    every = _checked_rows(path)
+    rows = learning_rows(every)
     if not rows:
         raise ProblemsError([Problem(str(path), "", "no episodes in it")])
     listed = data.get("agents")
@@ -80,6 +84,7 @@ def read_run(folder: Path) -> RunFolder:
         _count(data.get("episodes"), 0),
         _count(data.get("summary_episodes"), 50) or 50,
         rows,
+        evaluation_rows(every),
     )
 
 

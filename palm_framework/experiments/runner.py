@@ -37,11 +37,24 @@ from palm_framework.experiments.config import (
     agent_trials,
     runnable_spec,
 )
+from palm_framework.experiments.evaluation import (
+    EVALUATION_ENV_STREAM,
+    evaluation_rows,
+    extra_columns,
+    learning_rows,
+)
 from palm_framework.experiments.executors import Executor
 from palm_framework.experiments.folder_lock import hold
 from palm_framework.experiments.inputs import inputs_of, write_inputs
 from palm_framework.experiments.progress import Progress
 from palm_framework.experiments.resume import Finished
+from palm_framework.experiments.starts import (
+    EVALUATION_START_STREAM,
+    START_STREAM,
+    EpisodeStarts,
+    optimal_returns,
+    start_roots,
+)
 from palm_framework.experiments.stats import MeanCI, mean_ci
 from palm_framework.protocols import Agent, AgentContext, EpisodeResult, HasSubtaskModels, Task
 from palm_framework.transfer.given import given_factory
@@ -157,28 +170,30 @@ def run_trial(
 ) -> Iterator[dict[str, Any]]:
     """Yield one row per episode of ``agent`` in trial ``trial``; then, with ``save_models``,
     write its models to ``save_models/<agent>/trial-<trial>/``."""
+    spec = experiment.spec
     task = trial_task(experiment, trial)
-    palm, env_rng = make_agent(experiment, agent, task, trial, registry)
-    for episode in range(1, experiment.spec.episodes + 1):
-        try:
-            result = run_episode(palm, env_rng)
-        except PluginFault as fault:
-            raise PluginFault(
-                f"agent {agent.spec.label!r}, trial {trial}, episode {episode}: {fault}"
-            ) from None
+    starts = EpisodeStarts(task) if spec.starts == "sample" else None
+    palm, env_rng = make_agent(experiment, agent, starts or task, trial, registry)
+    plan = TrialPlan(experiment, agent, trial, task, starts)
+    if plan.evaluates and not hasattr(palm, "learning"):
+        raise RunError(
+            f"agent {agent.spec.label!r} (kind {agent.spec.kind}) cannot freeze its learning "
+            "(it has no 'learning' attribute), so it cannot be evaluated: drop 'evaluate'"
+        )
+    label = agent.spec.label
+    for episode in range(1, spec.episodes + 1):
+        extra = plan.start(learning=True)
+        result = _episode(palm, env_rng, label, trial, episode)
         if progress is not None:
-            progress(agent.spec.label, trial, episode, result)
-        yield {
-            "agent": agent.spec.label,
-            "trial": trial,
-            "episode": episode,
-            "steps": result.steps,
-            "reward": round(result.reward, 10),
-            "seconds": f"{result.seconds:.6f}",
-            "plan_seconds": f"{result.plan_seconds:.6f}",
-            "decisions": result.decisions,
-            "reached_goal": int(result.reached_goal),
-        }
+            progress(label, trial, episode, result)
+        yield episode_row(label, trial, episode, result, extra)
+        if plan.evaluates_after(episode):
+            palm.learning = False  # type: ignore[attr-defined]
+            for _ in range(plan.episodes):
+                extra = plan.start(learning=False)
+                result = _episode(palm, plan.evaluation_rng, label, trial, episode)
+                yield episode_row(label, trial, episode, result, extra)
+            palm.learning = True  # type: ignore[attr-defined]
     if save_models is not None and isinstance(palm, HasSubtaskModels):
         # Written beside, then renamed: a kill leaves a trial's models whole or absent.
         final = model_folder(save_models, agent.spec.label, trial)
@@ -189,6 +204,84 @@ def run_trial(
             os.replace(partial, final)
         except OSError as err:
             raise RunError(f"cannot write the models of trial {trial} to {final}: {err}") from None
+
+
+def _episode(
+    agent: Agent, rng: np.random.Generator, label: str, trial: int, episode: int
+) -> EpisodeResult:
+    """One episode through the shared loop; a plugin's fault names where it happened."""
+    try:
+        return run_episode(agent, rng)
+    except PluginFault as fault:
+        raise PluginFault(f"agent {label!r}, trial {trial}, episode {episode}: {fault}") from None
+
+
+def episode_row(
+    label: str, trial: int, episode: int, result: EpisodeResult, extra: dict[str, Any]
+) -> dict[str, Any]:
+    """One row of episodes.csv; ``extra`` holds the columns only some runs have."""
+    return {
+        "agent": label,
+        "trial": trial,
+        "episode": episode,
+        "steps": result.steps,
+        "reward": round(result.reward, 10),
+        "seconds": f"{result.seconds:.6f}",
+        "plan_seconds": f"{result.plan_seconds:.6f}",
+        "decisions": result.decisions,
+        "reached_goal": int(result.reached_goal),
+        **extra,
+    }
+
+
+class TrialPlan:
+    """Where a trial's episodes start and when it evaluates (see
+    :mod:`~palm_framework.experiments.starts` and
+    :mod:`~palm_framework.experiments.evaluation`)."""
+
+    def __init__(
+        self,
+        experiment: Experiment,
+        agent: ResolvedAgent,
+        trial: int,
+        task: Task,
+        starts: EpisodeStarts | None,
+    ) -> None:
+        spec = experiment.spec
+        self.starts = starts
+        self.evaluates = spec.evaluate is not None
+        self.every = spec.evaluate.every if spec.evaluate is not None else 0
+        self.episodes = spec.evaluate.episodes if spec.evaluate is not None else 0
+        seed, key = spec.seed, _label_key(agent.spec.label)
+        self.evaluation_rng = np.random.default_rng(
+            np.random.SeedSequence([seed, trial, EVALUATION_ENV_STREAM, key])
+        )
+        self._start_rngs = {
+            True: np.random.default_rng(np.random.SeedSequence([seed, trial, START_STREAM])),
+            False: np.random.default_rng(
+                np.random.SeedSequence([seed, trial, EVALUATION_START_STREAM])
+            ),
+        }
+        self.optimum = optimal_returns(task, start_roots(task)) if starts is not None else None
+
+    def start(self, learning: bool) -> dict[str, Any]:
+        """Draw the next episode's start (with sampled starts); its extra columns."""
+        extra: dict[str, Any] = {}
+        if self.evaluates:
+            extra["evaluation"] = 0 if learning else 1
+        if self.starts is not None:
+            start = self.starts.draw(self._start_rngs[learning])
+            best = self.optimum.get(start) if self.optimum is not None else None
+            extra["optimum"] = "" if best is None else round(best, 10)
+        return extra
+
+    def evaluates_after(self, episode: int) -> bool:
+        return self.evaluates and episode % self.every == 0
+
+
+def columns_of(experiment: Experiment) -> tuple[str, ...]:
+    """episodes.csv's columns for ``experiment``: :data:`COLUMNS` and the extra ones."""
+    return COLUMNS + extra_columns(experiment.spec)
 
 
 def model_folder(root: Path, label: str, trial: int) -> Path:
@@ -263,7 +356,8 @@ def run_locked(
         )
         write_inputs(out, inputs_of(experiment, registry, out))
         resume = Finished()
-    write_rows(path, resume.rows)
+    columns = columns_of(experiment)
+    write_rows(path, resume.rows, columns)
     units = units_of(experiment)
     todo = [u for u in units if u not in resume.units]
     workers = min(default_jobs() if jobs is None else max(1, jobs), len(todo))
@@ -284,7 +378,7 @@ def run_locked(
         progress.start(len(units), len(units) - len(todo), experiment.spec.episodes, workers)
     try:
         with path.open("a", newline="", encoding="utf-8") as handle:
-            writer = csv.DictWriter(handle, fieldnames=COLUMNS)
+            writer = csv.DictWriter(handle, fieldnames=columns)
 
             def trial_done(unit: tuple[str, int], rows: list[dict[str, Any]]) -> None:
                 writer.writerows(rows)
@@ -313,7 +407,7 @@ def run_locked(
     finally:
         if progress is not None:
             progress.close()
-        sort_rows(path, [a.spec.label for a in experiment.agents])
+        sort_rows(path, [a.spec.label for a in experiment.agents], columns)
     return path
 
 
@@ -323,13 +417,13 @@ def _episode_reporter(progress: Progress | None) -> EpisodeCallback | None:
     return lambda agent, trial, episode, _result: progress.episode(agent, trial, episode)
 
 
-def write_rows(path: Path, rows: list[dict[str, Any]]) -> None:
+def write_rows(path: Path, rows: list[dict[str, Any]], columns: tuple[str, ...] = COLUMNS) -> None:
     """Write ``path`` anew with the header and ``rows``; atomically, so a kill leaves the old
     file or the new one, never half of one."""
     partial = path.with_name(path.name + ".partial")
     try:
         with partial.open("w", newline="", encoding="utf-8") as handle:
-            writer = csv.DictWriter(handle, fieldnames=COLUMNS)
+            writer = csv.DictWriter(handle, fieldnames=columns)
             writer.writeheader()
             writer.writerows(rows)
         os.replace(partial, path)
@@ -339,22 +433,22 @@ def write_rows(path: Path, rows: list[dict[str, Any]]) -> None:
         raise
 
 
-def sort_rows(path: Path, labels: list[str]) -> None:
+def sort_rows(path: Path, labels: list[str], columns: tuple[str, ...] = COLUMNS) -> None:
     """Put ``path``'s rows in canonical order (agents in ``labels`` order, trials,
     episodes), rewriting it only if they are not."""
     rows = read_rows(path)
     rank = {label: i for i, label in enumerate(labels)}
 
-    def key(row: dict[str, str]) -> tuple[int, str, int, int]:
+    def key(row: dict[str, str]) -> tuple[int, str, int, int, int]:
         try:
             return (rank.get(row["agent"], len(rank)), row["agent"], int(row["trial"]),
-                    int(row["episode"]))  # fmt: skip
+                    int(row["episode"]), int(row.get("evaluation") or 0))  # fmt: skip
         except (TypeError, ValueError):
-            return (len(rank) + 1, "", 0, 0)
+            return (len(rank) + 1, "", 0, 0, 0)
 
     ordered = sorted(rows, key=key)
     if ordered != rows:
-        write_rows(path, ordered)
+        write_rows(path, ordered, columns)
 
 
 @dataclass(frozen=True)
@@ -367,6 +461,10 @@ class AgentSummary:
     steps: MeanCI
     reward: MeanCI
     settled_ms: float  # median wall time per episode over the final episodes
+    #: with sampled starts and an exact model: the starts' mean optimal return, and the
+    #: mean regret (optimum minus return)
+    optimum: MeanCI | None = None
+    regret: MeanCI | None = None
 
 
 def read_rows(path: Path) -> list[dict[str, str]]:
@@ -375,8 +473,22 @@ def read_rows(path: Path) -> list[dict[str, str]]:
 
 
 def summarize(rows: list[dict[str, str]], last: int) -> list[AgentSummary]:
-    """Per agent: mean steps and reward over each trial's final ``last`` episodes, with a 95%
-    confidence interval over trials (over episodes when there is one trial)."""
+    """Per agent: mean steps and reward over each trial's final ``last`` learning episodes,
+    with a 95% confidence interval over trials (over episodes when there is one trial);
+    with an ``optimum`` column, the regret too."""
+    return _summaries(learning_rows(rows), last)
+
+
+def summarize_evaluation(
+    rows: list[dict[str, str]], episodes: int, last: int
+) -> list[AgentSummary]:
+    """:func:`summarize` of the evaluation episodes that follow the final ``last`` of
+    ``episodes`` learning episodes."""
+    final = [r for r in evaluation_rows(rows) if int(r["episode"]) > episodes - last]
+    return _summaries(final, len(final) or 1)
+
+
+def _summaries(rows: list[dict[str, str]], last: int) -> list[AgentSummary]:
     by_agent: dict[str, dict[int, list[dict[str, str]]]] = {}
     for row in rows:
         by_agent.setdefault(row["agent"], {}).setdefault(int(row["trial"]), []).append(row)
@@ -395,8 +507,25 @@ def summarize(rows: list[dict[str, str]], last: int) -> list[AgentSummary]:
             steps = mean_ci([float(r["steps"]) for r in flat])
             reward = mean_ci([float(r["reward"]) for r in flat])
         settled = float(np.median([float(r["seconds"]) for r in flat])) * 1000
-        out.append(AgentSummary(agent, len(finals), min(last, len(flat)), steps, reward, settled))
+        optimum = regret = None
+        if flat and all(r.get("optimum") not in (None, "") for r in flat):
+            optimum = _over_trials(finals, lambda r: float(r["optimum"]))
+            regret = _over_trials(finals, lambda r: float(r["optimum"]) - float(r["reward"]))
+        summary = AgentSummary(
+            agent, len(finals), min(last, len(flat)), steps, reward, settled, optimum, regret
+        )
+        out.append(summary)
     return out
+
+
+def _over_trials(
+    finals: dict[int, list[dict[str, str]]], value: Callable[[dict[str, str]], float]
+) -> MeanCI:
+    """The mean of ``value`` per trial, with its interval over trials (over episodes when
+    there is one trial)."""
+    if len(finals) > 1:
+        return mean_ci([float(np.mean([value(r) for r in rs])) for rs in finals.values()])
+    return mean_ci([value(r) for rs in finals.values() for r in rs])
 
 
 def settled_episode(rows: list[dict[str, str]]) -> int:
@@ -440,13 +569,21 @@ def early_and_cumulative(
     return out
 
 
-def format_summary(summaries: list[AgentSummary], last: int) -> str:
+def format_summary(summaries: list[AgentSummary], last: int, title: str | None = None) -> str:
+    """The table ``palm run`` prints; the optimum and regret columns only where known."""
+    regret = any(s.regret is not None for s in summaries)
+    head = f"{'agent':<28} {'trials':>6} {'steps':>22} {'reward':>22} {'ms/episode':>11}"
     lines = [
-        f"mean over the final {last} episodes of each trial, 95% confidence intervals",
-        f"{'agent':<28} {'trials':>6} {'steps':>22} {'reward':>22} {'ms/episode':>11}",
+        title or f"mean over the final {last} episodes of each trial, 95% confidence intervals",
+        head + (f" {'optimum':>22} {'regret':>22}" if regret else ""),
     ]
     for s in summaries:
-        lines.append(
-            f"{s.agent:<28} {s.trials:>6} {s.steps!s:>22} {s.reward!s:>22} {s.settled_ms:>11.3f}"
-        )
+        line = f"{s.agent:<28} {s.trials:>6} {s.steps!s:>22} {s.reward!s:>22} {s.settled_ms:>11.3f}"
+        if regret:
+            line += f" {_shown(s.optimum):>22} {_shown(s.regret):>22}"
+        lines.append(line)
     return "\n".join(lines)
+
+
+def _shown(value: MeanCI | None) -> str:
+    return "" if value is None else str(value)

@@ -99,6 +99,8 @@ class CheckedSubtask:
     rewards: PseudoRewards
     gamma: float
     description: str = ""
+    #: "pseudo" (the pseudo-rewards alone) or "task" (the environment's reward as well)
+    reward: str = "pseudo"
 
 
 @dataclass
@@ -580,6 +582,7 @@ class _Checker:
             rewards=PseudoRewards(rewards.goal, rewards.failure, rewards.step),
             gamma=sub.gamma if sub.gamma is not None else self.spec.defaults.gamma,
             description=sub.description,
+            reward=sub.reward,
         )
 
     def child(

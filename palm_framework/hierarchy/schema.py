@@ -84,6 +84,12 @@ class SubtaskSpec(StrictModel):
     planner: PluginChoice | None = None
     learner: PluginChoice | None = None
     pseudo_rewards: PseudoRewardSpec | None = None
+    reward: Literal["pseudo", "task"] = Field(
+        "pseudo",
+        description="pseudo: the model learns from the pseudo-rewards alone; task: from the "
+        "environment's reward (discounted over a child's steps) plus the goal and failure "
+        "pseudo-rewards, so the task's own penalties are optimised too.",
+    )
     gamma: float | None = Field(None, gt=0.0, le=1.0)
 
 
