@@ -16,9 +16,9 @@ solvers from V = 0 for the same number of sweeps:
   ``scipy.sparse.csr_array``, the plain loop a user would write.
 
 Times are CPU time of this process (``time.process_time``): on a shared machine wall time
-mostly measures the other work.  Printed per size: set-up time per state (the kernel's: from the model's arrays to a system
-ready to sweep), time per sweep of each, the ratios to the kernel, the largest value
-difference and the sweep counts.
+mostly measures the other work.  Printed per size: set-up time per state (the kernel's: from
+the model's arrays to a system ready to sweep), time per sweep of each, the ratios to the
+kernel, the largest value difference and the sweep counts.
 
     python benchmarks/bench_vi_kernel.py [--sizes 2000,20000,200000] [--repeats 3]
 
