@@ -5,7 +5,8 @@ Every row is an experiment file of ``experiments/scaling/`` (one domain, one PAL
 ``palm run`` runs the same), run for one trial in a fresh child process of its own, so that
 its peak memory is its own.  Per row: the median wall time of the first 10 episodes and of
 the last 50 (settled; their maximum too), the share of the time spent planning, the whole
-trial's seconds, the peak resident memory of the child (interpreter and imports included:
+trial's seconds (wall, and CPU: on a loaded machine a row's wall time is far above its CPU
+time, and its per-episode figures are slowed as much), the peak resident memory of the child (interpreter and imports included:
 the ``imports only`` line), the ground states (reachable from the start where the domain
 estimates at most a million; met: those the agent observed) and the abstract states of its
 models.  A row stops after ``--budget`` seconds (between episodes) and says how many
@@ -106,12 +107,14 @@ def run_row(path: Path, trial: int, episodes: int | None, budget: float) -> dict
     wanted = episodes or experiment.spec.episodes
     seconds: list[float] = []
     planning = 0.0
+    cpu = time.process_time()
     began = time.perf_counter()
     while len(seconds) < wanted and time.perf_counter() - began < budget:
         result = agent.run_episode(env_rng)
         seconds.append(result.seconds)
         planning += result.plan_seconds
     trial_s = time.perf_counter() - began
+    cpu_s = time.process_time() - cpu
     memory = peak_mb()  # before the reachable states are counted
     grounder = agent.grounder  # type: ignore[attr-defined]
     estimate = experiment.domain.estimated_states(experiment.options)
@@ -126,6 +129,7 @@ def run_row(path: Path, trial: int, episodes: int | None, budget: float) -> dict
         "settled_max_ms": max(last) * 1000,
         "plan_share": planning / sum(seconds),
         "trial_s": trial_s,
+        "cpu_s": cpu_s,
         "peak_mb": memory,
         "reachable": reachable,
         "estimated": estimate,
@@ -199,17 +203,22 @@ def table(rows: list[dict[str, Any]]) -> str:
     """The rows as a Markdown table."""
     lines = [
         "| row | ground states | met | abstract states | episodes | first 10 (ms) "
-        "| settled (ms) | last 50 max (ms) | planning | trial (s) | peak MB |",
-        "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|",
+        "| settled (ms) | last 50 max (ms) | planning | trial (s) | CPU (s) | peak MB |",
+        "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|",
     ]
     for r in rows:
         episodes = f"{r['episodes']}" + (
             "" if r["episodes"] == r["wanted"] else f" of {r['wanted']}"
         )
+        if r["episodes"] >= 60:  # the last 50 come after the first 10
+            settled = f"{r['settled_ms']:.3f} | {r['settled_max_ms']:.2f}"
+        else:
+            settled = "- | -"
         lines.append(
             f"| {r['row'].removeprefix('scaling-')} | {_states(r)} | {episodes} "
-            f"| {r['first10_ms']:.2f} | {r['settled_ms']:.3f} | {r['settled_max_ms']:.2f} "
-            f"| {r['plan_share']:.0%} | {r['trial_s']:.1f} | {r['peak_mb']:.0f} |"
+            f"| {r['first10_ms']:.2f} | {settled} "
+            f"| {r['plan_share']:.0%} | {r['trial_s']:.1f} | {r['cpu_s']:.1f} "
+            f"| {r['peak_mb']:.0f} |"
         )
     return "\n".join(lines)
 
