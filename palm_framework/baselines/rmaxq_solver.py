@@ -143,7 +143,8 @@ class SubtaskSolver:
             if ref.action is not None:
                 self._prim_pair[(state, ref.action)] = j
             else:
-                child = self.solvers.solver(ref.subtask)  # type: ignore[arg-type]
+                assert ref.subtask is not None  # a child is a primitive action or a subtask
+                child = self.solvers.solver(ref.subtask)
                 states, pairs = self._child_pairs.setdefault(child, ([], []))
                 states.append(state)
                 pairs.append(j)
@@ -223,7 +224,9 @@ class SubtaskSolver:
         for j in pairs:
             state, child = self._p_sid[j], self._p_child[j]
             if child is None:
-                row = primitives.row(state, self._p_action[j])  # type: ignore[arg-type]
+                action = self._p_action[j]
+                assert action is not None  # a pair without a child subtask is a primitive's
+                row = primitives.row(state, action)
             else:
                 row = child.ready_row(state) or STUCK
             self._pairs.write(j, row)

@@ -160,7 +160,9 @@ class PalmEnv(gym.Env[Any, np.int64]):
         if self.render_mode == "ansi":
             return self.task.render(self.state) + "\n"
         if self.render_mode == "rgb_array":
-            return self.task.render_rgb(self.state)  # type: ignore[attr-defined]
+            task = self.task
+            assert isinstance(task, RendersRGB)  # checked when the env was made
+            return task.render_rgb(self.state)
         return None
 
     # ------------------------------------------------------------------ helpers

@@ -119,6 +119,7 @@ def given_learner(
     ``ground_states`` are the task's reachable ground states (the enumeration is shared by
     every given subtask of an agent).
     """
+    assert isinstance(task, HasTransitions)  # the factory refuses a simulator-only task
     sums: dict[tuple[int, int], dict[int, list[float]]] = {}
     visits: dict[tuple[int, int], int] = {}
     for state in ground_states:
@@ -135,7 +136,7 @@ def given_learner(
             pair = (sid, space.action_id(ref.key))
             visits[pair] = visits.get(pair, 0) + 1
             cells = sums.setdefault(pair, {})
-            for p, nxt, _ in task.transitions(state, ref.action):  # type: ignore[attr-defined]
+            for p, nxt, _ in task.transitions(state, ref.action):
                 ending = node.ending(nxt)
                 nid = _observe(node, space, nxt, None, ending)
                 r = _pseudo(ending, rewards)
