@@ -22,6 +22,7 @@ from typing import Any
 import numpy as np
 
 from palm_framework.errors import RunError
+from palm_framework.protocols import HasStartDistribution, HasTransitions, SamplesStarts
 from palm_framework.state import State
 
 STARTS = ("task", "sample")
@@ -29,10 +30,6 @@ STARTS = ("task", "sample")
 START_STREAM, EVALUATION_START_STREAM = 7, 8
 #: The exact optimum is skipped past this many reachable states (it is a yardstick only).
 OPTIMUM_MAX_STATES = 200_000
-
-
-def has_transitions(task: Any) -> bool:
-    return callable(getattr(task, "transitions", None))
 
 
 class EpisodeStarts:
@@ -67,9 +64,8 @@ class EpisodeStarts:
 
     def draw(self, rng: np.random.Generator) -> State:
         """Draw the next episode's start from ``rng`` and make it the initial state."""
-        sample = getattr(self.task, "sample_start", None)
-        if callable(sample):
-            self._start = sample(rng)
+        if isinstance(self.task, SamplesStarts):
+            self._start = self.task.sample_start(rng)
         else:
             states = self._candidates()
             self._start = states[int(rng.integers(len(states)))]
@@ -77,7 +73,7 @@ class EpisodeStarts:
 
     def _candidates(self) -> list[State]:
         if self._reachable is None:
-            if not has_transitions(self.task):
+            if not isinstance(self.task, HasTransitions):
                 raise RunError(
                     f"'starts': 'sample' needs a task that samples its starts or has exact "
                     f"transitions; {self.task.domain}'s has neither"
@@ -94,9 +90,8 @@ class EpisodeStarts:
 
 def start_roots(task: Any) -> list[State]:
     """The states episodes may start from: the start distribution's, else the start."""
-    dist = getattr(task, "start_distribution", None)
-    if callable(dist):
-        return [s for p, s in dist() if p > 0.0]
+    if isinstance(task, HasStartDistribution):
+        return [s for p, s in task.start_distribution() if p > 0.0]
     return [task.initial_state()]
 
 
@@ -106,7 +101,7 @@ def optimal_returns(
     """Each reachable state's optimal expected return (the task's own rewards, undiscounted)
     within ``horizon`` steps (default: the task's step cap), by value iteration over the
     task's exact transitions; None for a task without them or too many states."""
-    if not has_transitions(task):
+    if not isinstance(task, HasTransitions):
         return None
     states: list[State] = []
     index: dict[State, int] = {}
