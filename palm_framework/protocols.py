@@ -297,7 +297,7 @@ class HasOutcomeArrays(Protocol):
     A planner that sweeps the model (value iteration) asks for it with ``isinstance`` and
     then reads the rows of many states in one call, with no Python object per outcome;
     without it, it reads ``actions``/``outcomes`` state by state.  R-MAX's and E3's models
-    and the exact analysis's ground model have it.
+    have it.
     """
 
     def outcome_arrays(self, states: Sequence[int]) -> OutcomeArrays: ...

@@ -18,6 +18,7 @@ import pytest
 from mdp_fixtures import TableModel, exact_solution, random_smdp, reachable
 
 from palm_framework.abstract_space import AbstractSpace, Ending
+from palm_framework.learners.e3 import E3, E3Settings
 from palm_framework.learners.rmax import RMax, RMaxSettings
 from palm_framework.planners import kernel
 from palm_framework.planners.flat_model import FlatModel, arrays_from_outcomes
@@ -215,7 +216,7 @@ class _Plain:
         return self._inner.reward_bounds()
 
 
-def _grid_learning(seed: int, width: int, steps: int, m: int, refresh: str):  # type: ignore[no-untyped-def]
+def _grid_learning(seed: int, width: int, steps: int, m: int, refresh: str, kind: str = "rmax"):  # type: ignore[no-untyped-def]
     """A random walk on a slippery grid fed to R-MAX; yields after each transition."""
     rng = np.random.default_rng(seed)
     space = AbstractSpace()
@@ -226,9 +227,11 @@ def _grid_learning(seed: int, width: int, steps: int, m: int, refresh: str):  # 
     def observe(cell: tuple[int, int]) -> int:
         return space.observe(cell, Ending.GOAL if cell == goal else Ending.RUNNING, acts)
 
-    learner = RMax(
-        RMaxSettings(m=m, refresh=refresh),  # type: ignore[arg-type]
-        LearnerContext(space, 0.95, PseudoRewards(goal=10.0, step=-1.0), rng),
+    context = LearnerContext(space, 0.95, PseudoRewards(goal=10.0, step=-1.0), rng)
+    learner: RMax | E3 = (
+        RMax(RMaxSettings(m=m, refresh=refresh), context)  # type: ignore[arg-type]
+        if kind == "rmax"
+        else E3(E3Settings(m=m), context)
     )
     cell = (0, 0)
     s = observe(cell)
@@ -243,15 +246,24 @@ def _grid_learning(seed: int, width: int, steps: int, m: int, refresh: str):  # 
 
 
 @pytest.mark.parametrize(
-    ("seed", "width", "refresh"), [(0, 4, "doubling"), (1, 6, "always"), (2, 9, "doubling")]
+    ("seed", "width", "refresh", "kind"),
+    [
+        (0, 4, "doubling", "rmax"),
+        (1, 6, "always", "rmax"),
+        (2, 9, "doubling", "rmax"),
+        (3, 5, "never", "e3"),
+        (4, 8, "never", "e3"),
+    ],
 )
-def test_patched_rows_plan_exactly_as_rows_read_afresh(seed: int, width: int, refresh: str) -> None:
+def test_patched_rows_plan_exactly_as_rows_read_afresh(
+    seed: int, width: int, refresh: str, kind: str
+) -> None:
     settings = ValueIterationSettings()
     kept = ValueIteration(settings, np.random.default_rng(seed))
     fresh = ValueIteration(settings, np.random.default_rng(seed))
     plain = None
     checked = 0
-    for model, s in _grid_learning(seed, width, 1500, 2, refresh):
+    for model, s in _grid_learning(seed, width, 1500, 2, refresh, kind):
         assert isinstance(model, HasOutcomeArrays) and isinstance(model, HasChangeLog)
         if plain is None:
             plain = _Plain(model)

@@ -41,7 +41,14 @@ from pydantic import BaseModel, Field
 from palm_framework.abstract_space import AbstractSpace, Ending
 from palm_framework.hookspecs import hookimpl
 from palm_framework.learners.counts import CountsData, Pair, Tally, counts_data, read_counts
-from palm_framework.protocols import IMAGINED, LearnerContext, Outcome, PseudoRewards
+from palm_framework.protocols import (
+    IMAGINED,
+    LearnerContext,
+    Outcome,
+    OutcomeArrays,
+    PseudoRewards,
+    discounts,
+)
 
 #: The counts format this learner exports and loads (see palm_framework.learners.counts).
 COUNTS_FORMAT = "e3-counts/1"
@@ -50,6 +57,8 @@ COUNTS_FORMAT = "e3-counts/1"
 SOLVE_TOLERANCE = 1e-10
 #: ... or after this many sweeps (only an undiscounted model can need them).
 SOLVE_MAX_SWEEPS = 10_000
+#: The change log is started afresh (older marks then answer "everything") at this length.
+CHANGE_LOG_LIMIT = 10_000
 #: Values this close count as equal when comparing with the exploitation threshold.
 COMPARE_TOLERANCE = 1e-9
 
@@ -148,6 +157,48 @@ class E3Model:
             return shown
         return learner._wander[min(learner._tries.get((state, action), 0), learner.m)]
 
+    def change_mark(self) -> tuple[int, int, int, int]:
+        """A mark of the model as it is now, for :meth:`changed_since`
+        (:class:`~palm_framework.protocols.HasChangeLog`)."""
+        learner = self._learner
+        learner._solved()
+        return learner._log_epoch, learner._solves, len(learner.space.changed), len(learner._tried)
+
+    def changed_since(self, mark: tuple[int, int, int, int]) -> list[int] | None:
+        """The states whose shown outcomes, actions or ending changed after ``mark``, or None
+        when E3 solved its known states again since (any shown outcome may have moved)."""
+        learner = self._learner
+        learner._solved()
+        epoch, solves, spaced, tried = mark
+        if epoch != learner._log_epoch or solves != learner._solves:
+            return None
+        return [*learner.space.changed[spaced:], *learner._tried[tried:]]
+
+    def outcome_arrays(self, states: Sequence[int]) -> OutcomeArrays:
+        """The shown outcomes of ``states`` in one go
+        (:class:`~palm_framework.protocols.HasOutcomeArrays`)."""
+        applicable = self._learner.space.applicable
+        outcomes = self.outcomes
+        pair_start, outcome_start = [0], [0]
+        acts: list[int] = []
+        flat: list[Outcome] = []
+        for s in states:
+            for a in applicable[s]:  # no actions where the state ends the subtask
+                flat.extend(outcomes(s, a))
+                acts.append(a)
+                outcome_start.append(len(flat))
+            pair_start.append(len(acts))
+        table = np.array(flat, dtype=np.float64).reshape(-1, 4)
+        return OutcomeArrays(
+            np.array(pair_start, dtype=np.int64),
+            np.array(acts, dtype=np.int64),
+            np.array(outcome_start, dtype=np.int64),
+            table[:, 1].astype(np.int64),
+            table[:, 0],
+            table[:, 2],
+            discounts(self.gamma, table[:, 3]),
+        )
+
     def reward_bounds(self) -> tuple[float, float]:
         """Bounds over the pseudo-rewards the subtask can give (its failure's only if it has
         one), wandering's and exploring's [0, 1], and the shown rewards."""
@@ -177,6 +228,10 @@ class E3:
         self._tally: dict[Pair, Tally] = {}
         self._known: dict[Pair, tuple[Outcome, ...]] = {}  # frozen estimates
         self._changes = 0
+        #: the state of every counted try since the change log was last started
+        self._tried: list[int] = []
+        self._log_epoch = 0  # how many times the change log was started afresh
+        self._solves = 0  # how many times the known states were solved
         self._wander = tuple(
             (Outcome(1.0, IMAGINED, (self.m - t) / self.m, 1),) for t in range(self.m + 1)
         )
@@ -213,6 +268,10 @@ class E3:
             if self.is_known_state(state) and not self.space.is_terminal(state):
                 self._known_states.add(state)
         self._changes += 1
+        self._tried.append(state)  # its wandering reward, or its estimate, moved
+        if len(self._tried) >= CHANGE_LOG_LIMIT:
+            self._tried = []
+            self._log_epoch += 1
         return False
 
     def is_known(self, state: int, action: int) -> bool:
@@ -260,6 +319,7 @@ class E3:
         self._known = {p: _estimate(t) for p, t in sorted(tallies.items()) if tries[p] >= self.m}
         self._changes += 1
         self._known_changes += 1
+        self._log_epoch += 1  # every older mark now means "anything may have changed"
         self._solved_key = None  # rescan which states are known ...
         self._solution = _Solution()  # ... and solve again: the estimates changed
 
@@ -292,6 +352,7 @@ class E3:
         self._solved_key = key
         if stale:
             self._solution = self._solve(sorted(self._known_states))
+            self._solves += 1
         return self._solution
 
     def _structure_changed(self) -> bool:
