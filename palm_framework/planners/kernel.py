@@ -78,8 +78,9 @@ class SweepMatrix:
         n = len(self.reward)
         if len(self.data) >= CSR_MIN_ENTRIES:
             indices = self._indices32()
+            assert self._csr is not None  # made by _indices32
             out = np.zeros(n)
-            _csr_matvec()(n, len(v), self._csr[0], indices, self.data, v, out)  # type: ignore[index]
+            _csr_matvec()(n, len(v), self._csr[0], indices, self.data, v, out)
             return out
         if self._entry_row is None:
             self._entry_row = np.repeat(np.arange(n), np.diff(self.indptr))
@@ -96,9 +97,10 @@ class SweepMatrix:
             return np.maximum.reduceat(self.q(v), self.starts)
         if self._padded is None:
             self._padded = self._pad()
-            if self._padded is False:
-                return np.maximum.reduceat(self.q(v), self.starts)
-        indptr, reward, width = self._padded
+        padded = self._padded
+        if not isinstance(padded, tuple):  # False: padding does not pay here
+            return np.maximum.reduceat(self.q(v), self.starts)
+        indptr, reward, width = padded
         out = np.zeros(len(reward))
         _csr_matvec()(len(out), len(v), indptr, self._indices32(), self.data, v, out)
         out += reward
