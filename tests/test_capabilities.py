@@ -417,3 +417,88 @@ def test_agents_import_no_analysis_transfer_or_experiments() -> None:
     )
     done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert done.stdout.strip() == "[]"
+
+
+# --------------------------------------------------------------------------- old files
+
+
+def test_a_run_folder_written_by_the_old_main_still_loads(registry) -> None:
+    """Before agent kinds, experiment.json wrote every field for every agent."""
+    old = experiment(
+        "taxi",
+        [
+            {
+                "label": "q",
+                "kind": "qlearning",
+                "params": {"learning_rate": 0.1},
+                "wait_for_children": True,
+                "overrides": {"defaults": {}, "subtasks": {}},
+                "given_models": [],
+            },
+            {
+                "label": "p",
+                "kind": "palm",
+                "hierarchy": "taxi-expert",
+                "params": {},
+                "wait_for_children": True,
+                "overrides": {"defaults": {}, "subtasks": {}},
+                "given_models": [],
+            },
+        ],
+    )
+    q, p = check_experiment(old, "experiment.json", registry).agents
+    assert (q.spec.kind, q.hierarchy, q.spec.params.learning_rate) == ("qlearning", None, 0.1)
+    assert p.spec.kind == "palm" and p.hierarchy is not None
+    # at any other value such a field is refused, at its place
+    old["agents"][0]["wait_for_children"] = False
+    with pytest.raises(ProblemsError) as caught:
+        check_experiment(old, "experiment.json", registry)
+    assert [p.path for p in caught.value.problems] == ["agents[0].wait_for_children"]
+
+
+# --------------------------------------------------------------------------- registration
+
+
+class _NoSpec:
+    Settings = ValueIterationSettings  # not an agent entry
+    uses_hierarchy = keeps_models = False
+
+    @classmethod
+    def build(cls, settings: Any, context: Any) -> Any:
+        return None
+
+
+class _ClaimsModels(_NoSpec):
+    from palm_framework.agent.spec import HierarchyAgentSpec as Settings  # no ModelAgentSpec
+
+    uses_hierarchy = keeps_models = True
+
+
+class _NoBuild:
+    from palm_framework.agent.spec import AgentSpec as Settings
+
+    uses_hierarchy = keeps_models = False
+
+
+@pytest.mark.parametrize(
+    ("kind", "message"),
+    [
+        (_NoSpec, "_NoSpec.Settings must be a subclass of palm_framework.agent.spec.AgentSpec"),
+        (_ClaimsModels, "Settings must extend palm_framework.agent.spec.ModelAgentSpec"),
+        (_NoBuild, "_NoBuild.build(settings, context) is missing"),
+    ],
+)
+def test_an_agent_kind_that_does_not_declare_what_the_core_needs_is_refused(
+    kind: Any, message: str
+) -> None:
+    module = types.ModuleType("bad_kind")
+
+    @hookimpl
+    def register_agents(register: Any) -> None:
+        register("bad", kind)
+
+    module.register_agents = register_agents  # type: ignore[attr-defined]
+    registry = load_plugins(only=(), extra=[("bad_kind", module)])
+    assert "bad" not in registry.agents
+    (problem,) = registry.problems
+    assert message in problem.message
