@@ -490,3 +490,18 @@ def test_a_resumed_run_keeps_its_evaluation_rows(tmp_path: Path) -> None:
     done = finished_trials(tmp_path / "run" / "episodes.csv", experiment, columns_of(experiment))
     assert done.units == {("q", 0), ("q", 1)} and done.dropped_rows == 0
     assert done.rows == rows
+
+
+def test_a_model_learned_from_the_task_reward_fits_only_such_a_subtask() -> None:
+    from palm_framework.transfer.signature import differences, subtask_signature
+
+    registry = default_registry()
+    pseudo = check_hierarchy(TOLL_HIERARCHY, "toll", registry)
+    data = json.loads(json.dumps(TOLL_HIERARCHY))
+    data["subtasks"]["root"]["reward"] = "task"
+    task = check_hierarchy(data, "toll-task", registry)
+    assert "reward" not in subtask_signature(pseudo, "root")  # older files' signatures hold
+    assert differences(subtask_signature(task, "root"), subtask_signature(pseudo, "root")) == [
+        "learned from the task reward, but this subtask learns from the pseudo"
+    ]
+    assert differences(subtask_signature(task, "root"), subtask_signature(task, "root")) == []

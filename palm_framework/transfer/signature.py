@@ -35,6 +35,8 @@ def subtask_signature(hierarchy: Hierarchy, name: str) -> dict[str, Any]:
         },
         "children": sorted({child.task for child in spec.children}),
         "learner": checked.learner.name,
+        # only where it is not the default, so that older model files keep their signature
+        **({"reward": checked.reward} if checked.reward != "pseudo" else {}),
     }
 
 
@@ -49,6 +51,9 @@ def differences(saved: dict[str, Any], current: dict[str, Any]) -> list[str]:
             out.extend(_feature_differences(old, new))
         else:
             out.append(f"{part} was {_show(old)}, is now {_show(new)}")
+    learned, learns = saved.get("reward", "pseudo"), current.get("reward", "pseudo")
+    if learned != learns:
+        out.append(f"learned from the {learned} reward, but this subtask learns from the {learns}")
     if saved.get("learner") != current.get("learner"):
         out.append(
             f"learned by {saved.get('learner')!r}, but this subtask's learner is "
