@@ -449,11 +449,11 @@ def test_evaluation_episodes_are_frozen_greedy_and_apart(tmp_path: Path) -> None
         flags = [(r["episode"], r["evaluation"]) for r in mine if r["episode"] in ("20", "21")]
         assert flags == [("20", "0"), ("20", "1"), ("20", "1"), ("20", "1"), ("21", "0")]
         assert len([r for r in mine if r["evaluation"] == "1"]) == 6
-    # Q-learning's evaluation neither learns nor draws from its generator: its learning
-    # episodes are those of the run without evaluation
-    learning = [r for r in evaluated if r["agent"] == "q" and r["evaluation"] == "0"]
+    # evaluation episodes are played by a frozen copy: the learning episodes are those of
+    # the run without evaluation
+    learning = [r for r in evaluated if r["evaluation"] == "0"]
     assert _untimed([{k: v for k, v in r.items() if k != "evaluation"} for r in learning]) == (
-        _untimed([r for r in plain if r["agent"] == "q"])
+        _untimed(plain)
     )
     # summaries and plots read the learning episodes; the evaluation ones apart
     from palm_framework.experiments.run_folder import read_run

@@ -1,8 +1,10 @@
 """Evaluation episodes (``"evaluate": {"every": N, "episodes": K}``) and the extra columns.
 
-After every ``N`` learning episodes of a trial the agent plays ``K`` evaluation episodes
-with learning frozen (an agent's ``learning`` attribute set to False: PALM updates no
-model, Q-learning neither updates nor explores) and greedy.  Their rows in episodes.csv
+After every ``N`` learning episodes of a trial a copy of the agent plays ``K`` evaluation
+episodes with learning frozen (the copy's ``learning`` attribute set to False: PALM updates
+no model, Q-learning neither updates nor explores) and greedy.  The copy is then dropped,
+so what it met (states interned, a planner's generator drawn) leaves the agent as it was:
+a run's learning episodes are the same with or without evaluation.  Their rows in episodes.csv
 have ``evaluation`` 1 and the number of the learning episode they follow; learning rows
 have 0.  Their environment and starts come from streams of their own (``SeedSequence([seed,
 trial, 6, agent])`` and ``[seed, trial, 8]``), so every agent is evaluated on the same
@@ -16,6 +18,7 @@ episode's start's optimal expected return, for the regret) only in runs with ``"
 
 from __future__ import annotations
 
+import copy
 from collections.abc import Iterable
 from typing import Any
 
@@ -32,6 +35,15 @@ class Evaluate(BaseModel):
 
     every: int = Field(ge=1, description="Evaluate after every this many learning episodes.")
     episodes: int = Field(ge=1, description="Evaluation episodes each time.")
+
+
+def frozen_copy(agent: Any, shared: Iterable[object]) -> Any:
+    """A copy of ``agent`` that learns nothing (``learning`` False), sharing ``shared`` (its
+    task, the registry, its hierarchy: what it does not own) rather than copying them."""
+    memo = {id(obj): obj for obj in shared if obj is not None}
+    frozen = copy.deepcopy(agent, memo)
+    frozen.learning = False
+    return frozen
 
 
 def is_evaluation(row: dict[str, Any]) -> bool:

@@ -41,6 +41,7 @@ from palm_framework.experiments.evaluation import (
     EVALUATION_ENV_STREAM,
     evaluation_rows,
     extra_columns,
+    frozen_copy,
     learning_rows,
 )
 from palm_framework.experiments.executors import Executor
@@ -188,12 +189,11 @@ def run_trial(
             progress(label, trial, episode, result)
         yield episode_row(label, trial, episode, result, extra)
         if plan.evaluates_after(episode):
-            palm.learning = False  # type: ignore[attr-defined]
+            frozen = frozen_copy(palm, [palm.task, registry, agent.hierarchy])
             for _ in range(plan.episodes):
                 extra = plan.start(learning=False)
-                result = _episode(palm, plan.evaluation_rng, label, trial, episode)
+                result = _episode(frozen, plan.evaluation_rng, label, trial, episode)
                 yield episode_row(label, trial, episode, result, extra)
-            palm.learning = True  # type: ignore[attr-defined]
     if save_models is not None and isinstance(palm, HasSubtaskModels):
         # Written beside, then renamed: a kill leaves a trial's models whole or absent.
         final = model_folder(save_models, agent.spec.label, trial)
