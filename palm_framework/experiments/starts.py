@@ -22,7 +22,7 @@ from typing import Any
 import numpy as np
 
 from palm_framework.errors import RunError
-from palm_framework.protocols import HasStartDistribution, HasTransitions, SamplesStarts
+from palm_framework.protocols import HasStartDistribution, HasTransitions, SamplesStarts, Task
 from palm_framework.state import State
 
 STARTS = ("task", "sample")
@@ -39,7 +39,7 @@ class EpisodeStarts:
     more than on the task itself).
     """
 
-    def __init__(self, task: Any) -> None:
+    def __init__(self, task: Task) -> None:
         self.task = task
         self.domain = task.domain
         self.layout = task.layout
@@ -88,7 +88,7 @@ class EpisodeStarts:
         return self._reachable
 
 
-def start_roots(task: Any) -> list[State]:
+def start_roots(task: Task) -> list[State]:
     """The states episodes may start from: the start distribution's, else the start."""
     if isinstance(task, HasStartDistribution):
         return [s for p, s in task.start_distribution() if p > 0.0]
@@ -96,7 +96,7 @@ def start_roots(task: Any) -> list[State]:
 
 
 def optimal_returns(
-    task: Any, roots: Iterable[State], horizon: int | None = None
+    task: Task, roots: Iterable[State], horizon: int | None = None
 ) -> dict[State, float] | None:
     """Each reachable state's optimal expected return (the task's own rewards, undiscounted)
     within ``horizon`` steps (default: the task's step cap), by value iteration over the
