@@ -35,8 +35,6 @@ BULK_OUTCOMES = 2048
 #: Ids below this many times the store's size (plus a floor) map to slots by a table.
 _TABLE_SLACK = 4
 _TABLE_FLOOR = 65536
-#: From this many states on, reachability is searched in numpy, a layer at a time.
-BULK_STATES = 4096
 
 
 class _Grow:
@@ -95,6 +93,7 @@ class FlatModel:
         self._col_of = np.full(1, -1, dtype=np.int64)
         self._table = np.full(0, -1, dtype=np.int64)  # id -> slot, for small ids (see slots)
         self._tabled = 0  # slots the table knows
+        self._bulk_read = False  # whether the last refresh read rows in bulk
         #: per slot, what ``outcomes`` returned when its row was read (models without arrays)
         self.read: dict[int, tuple[tuple[int, ...], tuple[object, ...]]] = {}
 
@@ -241,6 +240,7 @@ class FlatModel:
         nxt[real] = self.slots(nxt_ids[real])
         action = np.asarray(arrays.action, dtype=np.int64)
         self._store(slots, pair_start, action, reward, outcome_start, nxt, weight)
+        self._bulk_read = True
         # No Python row or successor tuple: both are made from the arrays if asked for.
         first, n = int(slots[0]) if len(slots) else 0, len(slots)
         if n and int(slots[-1]) == first + n - 1 and bool((np.diff(slots) == 1).all()):
@@ -368,10 +368,8 @@ class FlatModel:
         """Slots reachable from ``roots`` (theirs first); ``refresh`` is called, a batch at a
         time, on the reached slots whose rows are not fresh, before they are expanded.
 
-        A Python breadth-first search while the store is small; a layer at a time in numpy
-        once it holds :data:`BULK_STATES` states."""
-        if len(self.ids) >= BULK_STATES:
-            return self._reachable_arrays(roots, refresh)
+        A Python breadth-first search, which is what a replan's few states need; after a
+        refresh that read rows in bulk (a cold start), a layer at a time in numpy."""
         order = list(dict.fromkeys(roots))
         seen = set(order)
         pos = 0
@@ -385,26 +383,33 @@ class FlatModel:
                     deferred.append(x)
                     continue
                 nexts = succ[x]
-                if nexts is None:  # read in bulk: search the arrays instead
-                    return self._reachable_arrays(roots, refresh)
+                if nexts is None:  # read in bulk earlier: made from its row once
+                    nexts = self._successors(x)
                 for y in nexts:
                     if y not in seen:
                         seen.add(y)
                         order.append(y)
             if not deferred:
                 return order
+            self._bulk_read = False
             refresh(deferred)
-            if len(self.ids) >= BULK_STATES:  # it grew large: go on in numpy
+            if self._bulk_read:  # many rows at once (a cold start): go on in numpy
                 return self._reachable_arrays(roots, refresh)
             succ = self.succ
             for x in deferred:
                 nexts = succ[x]
                 if nexts is None:
-                    return self._reachable_arrays(roots, refresh)
+                    nexts = self._successors(x)
                 for y in nexts:
                     if y not in seen:
                         seen.add(y)
                         order.append(y)
+
+    def _successors(self, at: int) -> tuple[int, ...]:
+        """The distinct real successors of slot ``at``, made from its row and kept."""
+        row = self.python_row(at)
+        found = self.succ[at] = tuple(dict.fromkeys(y for _, _, e in row for y, _ in e))
+        return found
 
     def _reachable_arrays(
         self, roots: Sequence[int], refresh: Callable[[list[int]], None]
