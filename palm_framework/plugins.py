@@ -28,7 +28,7 @@ from dataclasses import dataclass, field
 from importlib import metadata
 from importlib.resources.abc import Traversable
 from pathlib import Path
-from typing import Any, Literal, Protocol
+from typing import Any, Literal, Protocol, TypeVar
 
 import numpy as np
 import pluggy
@@ -70,6 +70,8 @@ OWN_DISTRIBUTION = "palm-framework"
 
 Kind = Literal["domain", "planner", "learner", "hierarchy", "agent"]
 KINDS: tuple[Kind, ...] = ("domain", "planner", "learner", "hierarchy", "agent")
+
+_Model = TypeVar("_Model", bound=BaseModel)
 
 
 class PlannerFactory(Protocol):
@@ -287,7 +289,7 @@ def settings_model(obj: Any, kind: Kind | None = None) -> type[BaseModel]:
     raise TypeError(f"{label} has no {wanted} attribute that is a pydantic BaseModel subclass")
 
 
-def strict_validate(model: type[BaseModel], data: Any) -> BaseModel:
+def strict_validate(model: type[_Model], data: Any) -> _Model:
     """``data`` (parsed JSON) checked against ``model`` strictly: no type is coerced, so the
     string ``"1e-6"`` is no number and ``1.5`` no integer.  Validated as JSON, so a list
     still makes a tuple and a string an enum, as in the file; raises ValidationError."""

@@ -268,8 +268,10 @@ class PalmAgent(BaseAgent):
                 self._step_rewards.append(reward)
                 exit_, k, child_known = None, 1, True
             else:
-                self._stack.append(ref.subtask.label)  # type: ignore[union-attr]
-                state, exit_, k, child_known = self._run(ref.subtask, state)  # type: ignore[arg-type]
+                child = ref.subtask
+                assert child is not None  # a child is a primitive action or a subtask
+                self._stack.append(child.label)
+                state, exit_, k, child_known = self._run(child, state)
                 self._stack.pop()
             total_k += k
             next_sid, ending, offered = self._observe(node, model, state)

@@ -191,7 +191,9 @@ class RMaxQAgent(BaseAgent):
         self.settings = resolved_settings(settings or RMaxQSettings(), hierarchy)
         s = self.settings
         self.grounder = Grounder(hierarchy, task)
-        self.primitives = PrimitiveModels(s.m, s.gamma, s.refresh)  # type: ignore[arg-type]
+        m, gamma, refresh = s.m, s.gamma, s.refresh
+        assert m is not None and gamma is not None and refresh is not None  # resolved above
+        self.primitives = PrimitiveModels(m, gamma, refresh)
         self.solvers = Solvers(
             task,
             self.primitives,
@@ -238,8 +240,10 @@ class RMaxQAgent(BaseAgent):
                     primitives.update(sid, ref.action, nxt, reward)
                 sid = nxt
             else:
-                self._stack.append(ref.subtask.label)  # type: ignore[union-attr]
-                state = self._run(ref.subtask, state)  # type: ignore[arg-type]
+                child = ref.subtask
+                assert child is not None  # a child is a primitive action or a subtask
+                self._stack.append(child.label)
+                state = self._run(child, state)
                 self._stack.pop()
                 sid = primitives.intern(state)
         return state

@@ -237,7 +237,7 @@ def check_experiment(
     data: Any, file: str, registry: Any, agents: list[str] | None = None
 ) -> Experiment:
     try:
-        spec: ExperimentSpec = strict_validate(ExperimentSpec, data)  # type: ignore[assignment]
+        spec = strict_validate(ExperimentSpec, data)
     except ValidationError as err:
         raise ProblemsError(
             problems_from_validation(err, file, data=data, model=ExperimentSpec)
@@ -287,7 +287,8 @@ def check_experiment(
         problems.extend(_capability_problems(resolved, data, file, domain, options, spec))
     if problems:
         raise ProblemsError(problems)
-    experiment = Experiment(spec, file, domain, options, resolved)  # type: ignore[arg-type]
+    assert options is not None  # options that failed to validate are among the problems
+    experiment = Experiment(spec, file, domain, options, resolved)
     if spec.sweep is not None:
         from palm_framework.experiments.sweeps import check_shape, expand
 
@@ -396,11 +397,7 @@ def _capability_problems(
 ) -> list[Problem]:
     """Given models need exact transitions: refused, by name, on a simulator-only task
     (:class:`~palm_framework.protocols.HasTransitions`), judged on trial 0's task."""
-    wanting = [
-        (i, a)
-        for i, a in enumerate(agents)
-        if isinstance(a.spec, ModelAgentSpec) and a.spec.given_models
-    ]
+    wanting = [a.spec for a in agents if isinstance(a.spec, ModelAgentSpec) and a.spec.given_models]
     if not wanting:
         return []
     import numpy as np
@@ -416,13 +413,13 @@ def _capability_problems(
     return [
         Problem(
             file,
-            json_path(["agents", labels.index(a.spec.label), "given_models"]),
+            json_path(["agents", labels.index(wants.label), "given_models"]),
             f"a given model is computed from the task's exact transitions, and the "
             f"{spec.domain} task has none (it lacks the HasTransitions capability: "
             "transitions(state, action)); learn these subtasks' models instead",
-            ", ".join(a.spec.given_models),  # type: ignore[attr-defined]
+            ", ".join(wants.given_models),
         )
-        for _, a in wanting
+        for wants in wanting
     ]
 
 

@@ -20,7 +20,7 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
 from pydantic import BaseModel, Field
@@ -188,7 +188,8 @@ class ValueIteration:
             return True
         if not entry.logged or entry.mark is None:
             return False
-        changed = model.changed_since(entry.mark)  # type: ignore[attr-defined]
+        log = cast(HasChangeLog, model)  # entry.logged: probed once per model
+        changed = log.changed_since(entry.mark)
         if changed is None:
             return False
         index = entry.index
@@ -196,7 +197,7 @@ class ValueIteration:
             return False
         entry.flat.forget_rows(changed)
         entry.version = version
-        entry.mark = model.change_mark()  # type: ignore[attr-defined]
+        entry.mark = log.change_mark()
         return True
 
     def _choice(self, entry: _Entry, pos: int) -> int:
@@ -275,8 +276,9 @@ class ValueIteration:
         if not entry.logged:
             flat.forget_rows(None)  # no log: every row is compared again
             return
-        changed = None if entry.mark is None else model.changed_since(entry.mark)  # type: ignore[attr-defined]
-        entry.mark = model.change_mark()  # type: ignore[attr-defined]
+        log = cast(HasChangeLog, model)  # entry.logged: probed once per model
+        changed = None if entry.mark is None else log.changed_since(entry.mark)
+        entry.mark = log.change_mark()
         flat.forget_rows(changed)
 
     @staticmethod
@@ -285,9 +287,10 @@ class ValueIteration:
         flat = entry.flat
         ids = flat.ids
         if entry.arrays:
+            hands = cast(HasOutcomeArrays, model)  # entry.arrays: probed once per model
 
             def read_arrays(slots: list[int]) -> None:
-                flat.install(slots, model.outcome_arrays([ids[i] for i in slots]))  # type: ignore[attr-defined]
+                flat.install(slots, hands.outcome_arrays([ids[i] for i in slots]))
 
             return read_arrays
         gamma = float(model.gamma)
