@@ -127,11 +127,12 @@ def kind_models(registry: Any) -> dict[str, type[BaseModel]]:
     for name in sorted(registry.agents):
         settings = registry.agent(name).Settings
         default: Any = name if name == DEFAULT_KIND else ...
+        kind: Any = Literal[name]  # a Literal of a name known only at run time
         out[name] = create_model(
             settings.__name__,
             __base__=settings,
             __doc__=settings.__doc__,
-            kind=(Literal[name], Field(default, description="The kind of agent.")),
+            kind=(kind, Field(default, description="The kind of agent.")),
         )
     return out
 
