@@ -1,7 +1,7 @@
 """The package type-checks: ``python -m mypy palm_framework`` reports no error.
 
 mypy is configured in pyproject.toml ([tool.mypy]) and installed by the 'test' extra, with the
-stubs of the libraries it reads.  A cold run takes tens of seconds (numpy's and pydantic's
+stubs of the libraries it reads.  A cold run costs about 19 s of CPU (numpy's and pydantic's
 types are large), so it starts in a child process when this module is collected, before any
 test runs, and works on the second core while the other tests run; the test below only waits
 for its verdict.  Its cache is the default ``.mypy_cache`` of the checkout, so a second run is
@@ -21,7 +21,7 @@ import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
 HAS_MYPY = importlib.util.find_spec("mypy") is not None
-#: Wait at most this long for the verdict (a cold run on a busy 2-core machine: about 45 s).
+#: Wait at most this long for the verdict (a cold run on a busy 2-core machine: 30-80 s).
 TIMEOUT = 600
 
 _RUN: subprocess.Popen[str] | None = None
