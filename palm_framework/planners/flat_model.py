@@ -300,7 +300,9 @@ class FlatModel:
         rows = self.rows
         pair_start, action, reward, outcome_start, nxt, weight = [0], [], [], [0], [], []
         for at in slots:
-            for a, r, entries in rows[at]:  # type: ignore[union-attr]
+            row = rows[at]
+            assert row is not None  # an unsynced slot was installed as a Python row
+            for a, r, entries in row:
                 action.append(a)
                 reward.append(r)
                 for y, w in entries:
