@@ -7,10 +7,10 @@ its peak memory is its own.  Per row: the median wall time of the first 10 episo
 the last 50 (settled; their maximum too), the share of the time spent planning, the whole
 trial's seconds (wall, and CPU: on a loaded machine a row's wall time is far above its CPU
 time, and its per-episode figures are slowed as much), the peak resident memory of the child
-(interpreter and imports included: the ``imports only`` line), the ground states (reachable from the start where the domain
-estimates at most a million; met: those the agent observed) and the abstract states of its
-models.  A row stops after ``--budget`` seconds (between episodes) and says how many
-episodes it ran.
+(interpreter and imports included: the ``imports only`` line), the ground states (reachable
+from the start where the domain estimates at most a million; met: those the agent observed)
+and the abstract states of its models.  A row stops after ``--budget`` seconds (between
+episodes) and says how many episodes it ran.
 
 The machine is shared and noisy, so a baseline is timed in this same process before and
 after the rows: 10,000 random primitive steps of classic Taxi (the environment alone).
