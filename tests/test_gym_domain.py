@@ -505,3 +505,22 @@ def test_a_model_learned_from_the_task_reward_fits_only_such_a_subtask() -> None
         "learned from the task reward, but this subtask learns from the pseudo"
     ]
     assert differences(subtask_signature(task, "root"), subtask_signature(task, "root")) == []
+
+
+def test_a_copied_agent_keeps_its_planners_work() -> None:
+    """The frozen copy of evaluation episodes plans as the agent did: a planner's cache
+    follows the copies of its models (deepcopy), rather than staying with the originals."""
+    import copy
+
+    from palm_framework.planners.model_cache import ModelCache
+
+    class Model:  # weakly referable, as the learners' models are
+        pass
+
+    model, cache = Model(), ModelCache(dict)
+    cache.entry(model)["plan"] = 1
+    twin = copy.deepcopy({"model": model, "cache": cache})
+    assert twin["cache"].get(twin["model"]) == {"plan": 1}
+    assert twin["cache"].get(model) is None and cache.get(model) == {"plan": 1}
+    twin["cache"].entry(twin["model"])["plan"] = 2
+    assert cache.get(model) == {"plan": 1}  # the original's work is its own

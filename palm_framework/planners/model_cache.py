@@ -9,6 +9,7 @@ Models that cannot be weakly referenced are held strongly, the most recent few o
 
 from __future__ import annotations
 
+import copy
 import weakref
 from collections import OrderedDict
 from collections.abc import Callable
@@ -66,6 +67,35 @@ class ModelCache(Generic[Entry]):
         made = self._make()
         slots[key] = (ref, made)
         return made
+
+    def __deepcopy__(self, memo: dict[int, Any]) -> ModelCache[Entry]:
+        """A copy whose entries belong to the copies of their models (a copied agent, e.g.
+        the frozen one of evaluation episodes, plans as the original did); the models are
+        copied through ``memo``, so the agent's own copy of each is the same object."""
+        clone: ModelCache[Entry] = ModelCache(self._make, self._strong_size)
+        memo[id(self)] = clone
+        for ref, entry in list(self._slots.values()):
+            model = ref()
+            if model is not None:
+                twin = copy.deepcopy(model, memo)
+                clone._slots[id(twin)] = (clone._ref(twin), copy.deepcopy(entry, memo))
+        return clone
+
+    def _ref(self, model: Any) -> Callable[[], Any]:
+        """A weak reference to ``model`` that drops its entry when it goes (strong if it
+        cannot be weakly referenced)."""
+        slots, key = self._slots, id(model)
+
+        def forget(ref: weakref.ref[Any], key: int = key) -> None:
+            found = slots.get(key)
+            if found is not None and found[0] is ref:
+                del slots[key]
+
+        try:
+            return weakref.ref(model, forget)
+        except TypeError:
+            self._strong[key] = None
+            return _StrongRef(model)
 
 
 class _StrongRef:
