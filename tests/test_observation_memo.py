@@ -32,10 +32,10 @@ def hierarchy(name: str):
 
 
 def direct(node, state):
-    """What ``observe`` must give, computed without the memo."""
+    """What ``observe`` must give, computed without the memo (and the caller's empty list)."""
     ending = node.ending(state)
     children = tuple(node.children(state)) if ending is Ending.RUNNING else ()
-    return node.abstract(state), ending, children
+    return node.abstract(state), ending, children, []
 
 
 @pytest.mark.parametrize("name", ["taxi-expert", "taxi-hiergen"])

@@ -218,17 +218,28 @@ class PalmAgent(BaseAgent):
     def _observe(
         self, node: GroundedSubtask, model: SubtaskModel, state: State
     ) -> tuple[int, Ending, dict[int, ChildRef]]:
-        abstract, ending, children = node.observe(state)
+        """The model's id of ``state``'s abstraction, its ending and the children offered by
+        action id.  The observation's list keeps (space, id, offered, ids): a state met again
+        skips ``space.observe`` when the space already holds exactly that."""
+        abstract, ending, children, kept = node.observe(state)
+        space = model.space
+        if kept and kept[0] is space:
+            _, sid, offered, ids = kept
+            # the space already holds exactly this: observing again would change nothing
+            if space.applicable[sid] is ids and space.endings[sid] is ending:
+                return sid, ending, offered
+            return space.observe(abstract, ending, ids), ending, offered
         offers = model.offers
         found = offers.get(id(children))
         if found is None:
-            space = model.space
             offered = {space.action_id(ref.key): ref for ref in children}
             if len(offers) >= _MAX_OFFERS:
                 offers.clear()
             found = offers[id(children)] = (children, offered, tuple(offered))
-        sid = model.space.observe(abstract, ending, found[2])
-        return sid, ending, found[1]
+        _, offered, ids = found
+        sid = space.observe(abstract, ending, ids)
+        kept[:] = (space, sid, offered, ids)
+        return sid, ending, offered
 
     def _run(self, node: GroundedSubtask, state: State) -> tuple[State, Exit, int, bool]:
         """Algorithm 1 for ``node`` from ``state``: returns (state, exit, k, all known)."""

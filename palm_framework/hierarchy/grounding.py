@@ -47,8 +47,9 @@ class ChildRef:
         return self.subtask.label
 
 
-#: What :meth:`GroundedSubtask.observe` gives: (abstract state, ending, applicable children).
-Observation = tuple[Hashable, Ending, tuple[ChildRef, ...]]
+#: What :meth:`GroundedSubtask.observe` gives: (abstract state, ending, applicable children,
+#: a list the caller may keep its own work on this state in; it starts empty).
+Observation = tuple[Hashable, Ending, tuple[ChildRef, ...], list[Any]]
 
 #: Which model a grounded subtask uses: its name and the arguments not shared across.
 ModelKey = tuple[str, tuple[Any, ...]]
@@ -184,11 +185,13 @@ class GroundedSubtask:
         return out
 
     def observe(self, state: State) -> Observation:
-        """``(abstract(state), ending(state), children)``, memoised per ground state.
+        """``(abstract(state), ending(state), children, scratch)``, memoised per ground
+        state.
 
         ``children`` is empty unless the subtask is running; equal tuples of children are
         one object, so a caller may key its own per-tuple work by ``id`` (while it keeps
-        the tuple).
+        the tuple).  ``scratch`` is an empty list, the caller's to keep what it derives
+        from the observation (it goes with the observation when that is evicted).
         """
         found = self._seen.get(state.values)
         if found is None:
@@ -203,7 +206,7 @@ class GroundedSubtask:
                         sets.clear()
                     interned = sets[listed] = listed
                 children = interned
-            found = (self.abstract(state), ending, children)
+            found = (self.abstract(state), ending, children, [])
             self._grounder.remember(self._seen, state.values, found)
         return found
 
