@@ -6,8 +6,10 @@ interpreter).  Each side runs in child processes of its own interpreter, taking 
 (old, new, old, new, ...) so that the machine's noise falls on both; each child runs trials
 0..N-1 of ``taxi-classic-fickle`` for ``palm-et`` (300 episodes each) and reports every
 episode's wall time and steps.  Per trial: the median of the first 10 episodes and of the
-last 50 (settled); per side, the median of those over every trial and turn.  The ratios are
-old / new (above 1: this main is faster).  Both sides must play the same episodes (the same
+last 50 (settled); per side, the median of those over every trial and turn, of the wall
+time the agent reports and of the process's CPU time around each episode (steadier when
+the machine is loaded; the targets are checked on it).  The ratios are old / new (above 1:
+this main is faster).  Both sides must play the same episodes (the same
 steps, episode by episode), and the script says whether they did.
 
     python benchmarks/bench_vs_main.py              # 3 turns of 5 trials a side
@@ -35,7 +37,8 @@ TARGET_SETTLED, TARGET_FIRST = 1.6, 1.5
 
 
 def run_trials(trials: int) -> dict[str, Any]:
-    """In this process: every episode's (seconds, steps) of trials 0..trials-1."""
+    """In this process: every episode's (wall seconds, CPU seconds, steps) of trials
+    0..trials-1."""
     import palm_framework
     from palm_framework.experiments.config import load_experiment
     from palm_framework.experiments.runner import make_agent, trial_task
@@ -49,8 +52,9 @@ def run_trials(trials: int) -> dict[str, Any]:
         agent, env_rng = make_agent(experiment, experiment.agents[0], task, trial, registry)
         episodes = []
         for _ in range(experiment.spec.episodes):
+            cpu = time.process_time()
             result = agent.run_episode(env_rng)
-            episodes.append((result.seconds, result.steps))
+            episodes.append((result.seconds, time.process_time() - cpu, result.steps))
         out.append(episodes)
     return {"package": str(Path(palm_framework.__file__).parent), "trials": out}
 
@@ -74,10 +78,10 @@ def child(python: str, trials: int, this_tree: bool) -> dict[str, Any]:
     return json.loads(done.stdout.strip().splitlines()[-1])
 
 
-def figures(trials: list[list[list[float]]]) -> tuple[float, float]:
-    """Median over trials of (first-10 median, last-50 median), in ms."""
-    first = [statistics.median(s for s, _ in t[:10]) for t in trials]
-    settled = [statistics.median(s for s, _ in t[-50:]) for t in trials]
+def figures(trials: list[list[list[float]]], column: int) -> tuple[float, float]:
+    """Median over trials of (first-10 median, last-50 median) of ``column``, in ms."""
+    first = [statistics.median(e[column] for e in t[:10]) for t in trials]
+    settled = [statistics.median(e[column] for e in t[-50:]) for t in trials]
     return statistics.median(first) * 1000, statistics.median(settled) * 1000
 
 
@@ -101,27 +105,31 @@ def main() -> int:
             found = child(python, args.trials, this_tree=side == "new")
             packages[side] = found["package"]
             runs[side] += found["trials"]
-    old_first, old_settled = figures(runs["old"])
-    new_first, new_settled = figures(runs["new"])
-    same = [[n for _, n in t] for t in runs["old"]] == [[n for _, n in t] for t in runs["new"]]
+    old_first, old_settled = figures(runs["old"], 0)
+    new_first, new_settled = figures(runs["new"], 0)
+    old_first_cpu, old_settled_cpu = figures(runs["old"], 1)
+    new_first_cpu, new_settled_cpu = figures(runs["new"], 1)
+    same = [[e[2] for e in t] for t in runs["old"]] == [[e[2] for e in t] for t in runs["new"]]
     print(f"{PRESET} {AGENT}: {args.turns} turns x {args.trials} trials a side, 300 episodes")
     print(f"  old main: {packages['old']}")
     print(f"  this main: {packages['new']}")
-    print("  median ms per episode     old      new    old/new")
+    print("  median ms per episode          old      new    old/new")
     for name, old, new in (
-        ("first 10 episodes", old_first, new_first),
-        ("last 50 (settled)", old_settled, new_settled),
+        ("first 10 episodes, wall", old_first, new_first),
+        ("last 50 (settled), wall", old_settled, new_settled),
+        ("first 10 episodes, CPU", old_first_cpu, new_first_cpu),
+        ("last 50 (settled), CPU", old_settled_cpu, new_settled_cpu),
     ):
-        print(f"  {name}   {old:9.3f} {new:8.3f} {old / new:8.2f}x")
+        print(f"  {name:25} {old:8.3f} {new:8.3f} {old / new:8.2f}x")
     print(f"  same episodes (steps of every episode): {same}")
     print(f"  ({time.perf_counter() - began:.0f} s)")
     ok = (
         same
-        and old_settled / new_settled >= TARGET_SETTLED
-        and old_first / new_first >= TARGET_FIRST
+        and old_settled_cpu / new_settled_cpu >= TARGET_SETTLED
+        and old_first_cpu / new_first_cpu >= TARGET_FIRST
     )
     print(
-        f"targets (settled >= {TARGET_SETTLED}x, first 10 >= {TARGET_FIRST}x, same episodes) "
+        f"targets (CPU: settled >= {TARGET_SETTLED}x, first 10 >= {TARGET_FIRST}x; same episodes) "
         f"met: {ok}"
     )
     return 0 if ok or not args.check else 1
