@@ -232,7 +232,8 @@ def test_unknown_planner_and_learner() -> None:
         (
             "learner",
             {"m": 1.5},
-            ("m", "expected a whole number, got the number 1.5", "1.5"),
+            # strict: a number with a fraction is no integer (nor would 5.0 be)
+            ("m", "expected an integer, got the number 1.5", "1.5"),
         ),
         (
             "learner",
