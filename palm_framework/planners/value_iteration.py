@@ -29,7 +29,7 @@ from palm_framework.hookspecs import hookimpl
 from palm_framework.planners.flat_model import FlatModel, arrays_from_outcomes
 from palm_framework.planners.kernel import q_small, sweep, sweep_small
 from palm_framework.planners.model_cache import ModelCache
-from palm_framework.protocols import HasChangeLog, HasOutcomeArrays, LearnedModel
+from palm_framework.protocols import IMAGINED, HasChangeLog, HasOutcomeArrays, LearnedModel
 from palm_framework.util.ties import TIE_TOLERANCE
 
 #: Systems of at most this many reachable states are swept in plain Python (see
@@ -154,6 +154,10 @@ class ValueIteration:
         self._check_root(model, state)
         entry = self._models.entry(model)
         version = model.version
+        if entry.version != version:
+            alone = _imagined_only(model, state)
+            if alone is not None:  # every action unknown: no sweep (docs/performance.md)
+                return self._plan_alone(model, entry, state, alone)
         roots = [*entry.roots, state] if entry.version == version else [state]
         sol = self._compute(model, entry, roots)
         bounds = [(0, 0)] * len(sol.states)
@@ -173,6 +177,33 @@ class ValueIteration:
         self.plans_computed += 1
         self.last_report = r
         return self._choice(entry, entry.index[state])
+
+    def _plan_alone(
+        self, model: LearnedModel, entry: _Entry, state: int, rewards: list[float]
+    ) -> int:
+        """Plan, under a new version, at a state every action of which surely leads to
+        ``IMAGINED`` alone (R-MAX's unknown pairs): the one-state plan ``_compute`` would make
+        (Q = the reward, the state's value their maximum, the same draw among ties), without
+        reading rows or sweeping."""
+        self._catch_up(model, entry)
+        flat = entry.flat
+        slot = flat.slot(state)
+        values = entry.values
+        if len(values) < len(flat):
+            values.extend([0.0] * (len(flat) - len(values)))
+        values[slot] = max(rewards)
+        entry.version = model.version
+        entry.roots = [state]
+        entry.index = {state: 0}
+        entry.states = [state]
+        entry.policy = {}
+        entry.qs = rewards
+        entry.actions = list(model.actions(state))
+        entry.bounds = [(0, len(rewards))]
+        entry.hit_report = PlanReport(1, 0, 0.0, True, cached=True)
+        self.plans_computed += 1
+        self.last_report = PlanReport(1, 0, 0.0, True, cached=False)
+        return self._choice(entry, 0)
 
     @staticmethod
     def _still_valid(model: LearnedModel, entry: _Entry) -> bool:
@@ -358,6 +389,22 @@ class ValueIteration:
             values[x] = value
         report = PlanReport(len(order), sweeps, delta, converged, cached=False)
         return _Solution(states, active, pair_action, starts, q, v, report)
+
+
+def _imagined_only(model: LearnedModel, state: int) -> list[float] | None:
+    """The reward of each action of ``state`` when every one surely leads to ``IMAGINED``
+    (each action unknown to R-MAX), else None: then nothing is reachable and Q is the
+    reward, so a plan needs no sweep."""
+    rewards = []
+    for action in model.actions(state):
+        outs = model.outcomes(state, action)
+        if len(outs) != 1:
+            return None
+        p, nxt, r, _ = outs[0]
+        if nxt != IMAGINED or p != 1.0:
+            return None
+        rewards.append(float(r))
+    return rewards
 
 
 def solve(
