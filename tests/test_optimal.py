@@ -219,6 +219,41 @@ def test_reachable_states_of_classic_taxi_counted_by_hand() -> None:
     assert len(reachable_states(taxi(fickle_probability=0.05))) == 100 + 12 * 25 + 4
 
 
+class _Halved(TaxiTask):
+    """Taxi listing each next state twice, with half its probability each time."""
+
+    def transitions(self, state: State, action: Action) -> list[tuple[float, State, float]]:
+        listed = super().transitions(state, action)
+        return [(p / 2, s, r) for p, s, r in listed] + [(p / 2, s, r) for p, s, r in listed]
+
+
+def test_ground_arrays_hold_the_task_transitions_merged_in_order() -> None:
+    plain = taxi("small", correct_move_probability=0.8, fickle_probability=0.2)
+    task = copy.copy(plain)
+    task.__class__ = _Halved
+    ground, expected = GroundModel(task), GroundModel(plain)
+    assert ground.states == expected.states
+    a, b = ground.arrays, expected.arrays
+    for field in ("pair_start", "action", "outcome_start", "next_state", "probability"):
+        assert np.array_equal(getattr(a, field), getattr(b, field)), field
+    assert np.allclose(a.reward, b.reward) and np.all(a.discount == 1.0)
+    listed = sum(
+        len(task.transitions(s, x))
+        for s, acts in zip(ground.states, ground.actions, strict=True)
+        for x in acts
+    )
+    assert a.outcome_start[-1] == len(a.next_state) < listed
+    for i, state in enumerate(expected.states):
+        for action in expected.actions[i]:
+            j = ground.pair(i, action)
+            assert ground.pair_state[j] == i and ground.action_list[a.action[j]] == action
+            idx, prob = ground.row(i, action)
+            listed = plain.transitions(state, action)
+            assert idx.tolist() == [ground.index[s] for _, s, _ in listed]
+            assert prob.tolist() == [p for p, _, _ in listed]
+    assert flat_optimum(task, ground) == flat_optimum(plain, expected) > 0
+
+
 def test_deterministic_classic_takes_15_steps_flat_and_recursively(registry, hierarchies):
     task = preset_task(registry, "taxi-classic")
     # 6 moves to B round the wall, pickup, 7 moves to R, putdown.

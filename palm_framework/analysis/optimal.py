@@ -38,7 +38,8 @@ from palm_framework.abstract_space import Ending
 from palm_framework.errors import RunError
 from palm_framework.hierarchy.grounding import ChildRef, GroundedSubtask, Grounder
 from palm_framework.hierarchy.loader import Hierarchy
-from palm_framework.protocols import HasTransitions, Task
+from palm_framework.planners.kernel import SweepMatrix, ranges
+from palm_framework.protocols import HasTransitions, OutcomeArrays, Task, discounts
 from palm_framework.state import Action, State
 from palm_framework.util.ties import TIE_TOLERANCE
 
@@ -60,7 +61,13 @@ Row = tuple[np.ndarray, np.ndarray]
 class GroundModel:
     """The states reachable from a task's start, indexed, with each action's exact outcomes.
 
-    Terminal states are reached but not expanded: the episode ends there.
+    Terminal states are reached but not expanded: the episode ends there.  The outcomes are
+    kept as one :class:`~palm_framework.protocols.OutcomeArrays` over every reachable state
+    (``arrays``: per state its pairs in ``actions`` order, per pair its next states, merged
+    where the task lists one twice, with their probabilities), filled from the task's
+    ``transitions`` without an array or an object per outcome; ``pair_state`` is the state of
+    each pair.  A ground step lasts one step (``discount`` 1): each subtask's own ``gamma``
+    is applied by the solver.
     """
 
     def __init__(self, task: Task) -> None:
@@ -71,43 +78,101 @@ class GroundModel:
             )
         self.task = task
         start = task.initial_state()
-        self.states: list[State] = [start]
-        self.index: dict[State, int] = {start: 0}
+        states: list[State] = [start]
+        index: dict[State, int] = {start: 0}
+        self.states = states
+        self.index = index
         self.actions: list[tuple[Action, ...]] = []
-        self._rows: dict[tuple[int, Action], tuple[np.ndarray, np.ndarray]] = {}
+        self._extra: dict[tuple[int, Action], tuple[np.ndarray, np.ndarray]] = {}
+        action_id: dict[Action, int] = {}
         terminal: list[bool] = []
+        pair_start, pair_action, outcome_start = [0], [], [0]
+        nexts: list[int] = []
+        probs: list[float] = []
+        rewards: list[float] = []
+        transitions, is_terminal = task.transitions, task.is_terminal
         pos = 0
-        while pos < len(self.states):
-            terminal.append(task.is_terminal(self.states[pos]))
-            self.actions.append(() if terminal[-1] else tuple(task.actions(self.states[pos])))
-            for action in self.actions[-1]:
-                self._rows[(pos, action)] = self._outcomes(pos, action, grow=True)
+        while pos < len(states):
+            state = states[pos]
+            ended = is_terminal(state)
+            terminal.append(ended)
+            acts = () if ended else tuple(task.actions(state))
+            self.actions.append(acts)
+            for action in acts:
+                row: list[int] = []
+                row_p: list[float] = []
+                row_r: list[float] = []
+                for p, nxt, r in transitions(state, action):
+                    if p <= 0.0:
+                        continue
+                    j = index.get(nxt)
+                    if j is None:
+                        j = index[nxt] = len(states)
+                        states.append(nxt)
+                    if j in row:  # the same next state twice: one outcome, summed in order
+                        at = row.index(j)
+                        row_r[at] = (row_r[at] * row_p[at] + r * p) / (row_p[at] + p)
+                        row_p[at] += p
+                    else:
+                        row.append(j)
+                        row_p.append(p)
+                        row_r.append(r)
+                nexts += row
+                probs += row_p
+                rewards += row_r
+                outcome_start.append(len(nexts))
+                pair_action.append(action_id.setdefault(action, len(action_id)))
+            pair_start.append(len(outcome_start) - 1)
             pos += 1
         self.terminal = np.array(terminal, dtype=bool)
+        #: the distinct actions, in order of first use: ``arrays.action`` indexes them
+        self.action_list: list[Action] = list(action_id)
+        self.arrays = OutcomeArrays(
+            np.array(pair_start, dtype=np.int64),
+            np.array(pair_action, dtype=np.int64),
+            np.array(outcome_start, dtype=np.int64),
+            np.array(nexts, dtype=np.int64),
+            np.array(probs, dtype=np.float64),
+            np.array(rewards, dtype=np.float64),
+            discounts(1.0, np.ones(len(nexts))),
+        )
+        self.pair_state = np.repeat(
+            np.arange(len(states), dtype=np.int64), np.diff(self.arrays.pair_start)
+        )
 
     def __len__(self) -> int:
         return len(self.states)
 
+    def pair(self, i: int, action: Action) -> int:
+        """The pair of ``action`` in state ``i`` (ValueError where it is not applicable)."""
+        return int(self.arrays.pair_start[i]) + self.actions[i].index(action)
+
     def row(self, i: int, action: Action) -> tuple[np.ndarray, np.ndarray]:
-        """Next-state indices and probabilities of ``action`` in state ``i``."""
-        found = self._rows.get((i, action))
+        """Next-state indices and probabilities of ``action`` in state ``i`` (views into
+        ``arrays``: not to be written to)."""
+        if action in self.actions[i]:
+            a = self.arrays
+            j = self.pair(i, action)
+            lo, hi = int(a.outcome_start[j]), int(a.outcome_start[j + 1])
+            return a.next_state[lo:hi], a.probability[lo:hi]
+        found = self._extra.get((i, action))
         if found is None:
-            found = self._rows[(i, action)] = self._outcomes(i, action, grow=False)
+            found = self._extra[(i, action)] = self._outcomes(i, action)
         return found
 
-    def _outcomes(self, i: int, action: Action, grow: bool) -> tuple[np.ndarray, np.ndarray]:
+    def _outcomes(self, i: int, action: Action) -> tuple[np.ndarray, np.ndarray]:
+        """The row of an action the task does not offer in state ``i`` (a hierarchy may
+        still name it); it must stay among the reachable states."""
+        assert isinstance(self.task, HasTransitions)  # checked when built
         merged: dict[int, float] = {}
         for p, nxt, _ in self.task.transitions(self.states[i], action):
             if p <= 0.0:
                 continue
             j = self.index.get(nxt)
             if j is None:
-                if not grow:
-                    raise ValueError(
-                        f"{action} leads outside the states reachable with the task's actions"
-                    )
-                j = self.index[nxt] = len(self.states)
-                self.states.append(nxt)
+                raise ValueError(
+                    f"{action} leads outside the states reachable with the task's actions"
+                )
             merged[j] = merged.get(j, 0.0) + p
         return np.fromiter(merged, np.int64, len(merged)), np.fromiter(
             merged.values(), np.float64, len(merged)
@@ -139,19 +204,39 @@ class _Problem:
     #: value of a state with no choice, and of a set of states that never ends
     stuck: float
 
+    def __post_init__(self) -> None:
+        # The sweep kernel's system: the pairs' outcomes in CSR form over the states that
+        # have pairs (``pair_state`` and ``o_pair`` are sorted); the others keep ``stuck``.
+        self._has = np.flatnonzero(np.bincount(self.pair_state, minlength=self.n) > 0)
+        self._matrix = SweepMatrix(
+            np.searchsorted(self.o_pair, np.arange(self.n_pairs + 1)),
+            self.o_next,
+            self.o_weight,
+            self.reward,
+            np.searchsorted(self.pair_state, self._has),
+        )
+
     @property
     def n_pairs(self) -> int:
         return len(self.pair_state)
 
     def q(self, v: np.ndarray) -> np.ndarray:
-        flow = np.bincount(self.o_pair, self.o_weight * v[self.o_next], minlength=self.n_pairs)
-        return self.reward + flow
+        """Every pair's reward plus its weighted successors' values (the kernel's product)."""
+        return self._matrix.q(v)
 
     def best(self, q: np.ndarray) -> np.ndarray:
+        """Per state, the largest ``q`` of its pairs (``stuck`` where it has none)."""
         v = np.full(self.n, self.stuck)
-        v[np.unique(self.pair_state)] = -np.inf
-        np.maximum.at(v, self.pair_state, q)
+        if len(self._has):
+            v[self._has] = np.maximum.reduceat(q, self._matrix.starts)
         return v
+
+    def sweep(self, v: np.ndarray) -> np.ndarray:
+        """One Bellman sweep, ``best(q(v))``, by the kernel (one product, one maximum)."""
+        new = np.full(self.n, self.stuck)
+        if len(self._has):
+            new[self._has] = self._matrix.best(v)
+        return new
 
     def restricted(self, keep: np.ndarray, reward: np.ndarray, weight: np.ndarray) -> _Problem:
         """The problem with only the pairs in ``keep`` (a mask), with new rewards and weights."""
@@ -200,7 +285,7 @@ def _improve(problem: _Problem, q: np.ndarray, choice: np.ndarray) -> np.ndarray
 def _value_iteration(problem: _Problem, sweeps: int) -> np.ndarray:
     v = problem.best(np.zeros(problem.n_pairs))
     for _ in range(sweeps):
-        new = problem.best(problem.q(v))
+        new = problem.sweep(v)
         change = np.where(new == v, 0.0, np.abs(new - v))
         v = new
         if not np.any(change > VI_TOLERANCE):
@@ -384,26 +469,22 @@ def flat_values(ground: GroundModel, goals: np.ndarray | None = None) -> np.ndar
     local = np.full(len(ground), -1, dtype=np.int64)
     local[live] = np.arange(len(live))
     local[dead] = len(live) + np.arange(len(dead))  # no choices there: value -inf
-    pair_state: list[int] = []
-    o_pair: list[np.ndarray] = []
-    o_next: list[np.ndarray] = []
-    o_weight: list[np.ndarray] = []
-    for p, i in enumerate(live.tolist()):
-        for action in ground.actions[i]:
-            idx, prob = ground.row(i, action)
-            nxt = local[idx]
-            keep = nxt >= 0
-            o_pair.append(np.full(int(keep.sum()), len(pair_state)))
-            o_next.append(nxt[keep])
-            o_weight.append(prob[keep])
-            pair_state.append(p)
+    # Every live state's pairs and, of their outcomes, those that stay live or dead (the
+    # others reach a goal, worth 0), read from the ground model's arrays in their order.
+    arrays = ground.arrays
+    pair_live = hopeful[ground.pair_state]
+    o_pair_all = np.repeat(np.arange(len(pair_live)), np.diff(arrays.outcome_start))
+    nxt = local[arrays.next_state]
+    keep = pair_live[o_pair_all] & (nxt >= 0)
+    renumber = np.cumsum(pair_live) - 1
+    n_pairs = int(pair_live.sum())
     problem = _Problem(
         len(live) + len(dead),
-        np.array(pair_state, dtype=np.int64),
-        -np.ones(len(pair_state)),
-        np.concatenate(o_pair),
-        np.concatenate(o_next),
-        np.concatenate(o_weight),
+        local[ground.pair_state[pair_live]],
+        -np.ones(n_pairs),
+        renumber[o_pair_all[keep]],
+        nxt[keep],
+        arrays.probability[keep],
         stuck=-np.inf,
     )
     with np.errstate(invalid="ignore"):  # -inf minus -inf, where both are dead ends
@@ -413,19 +494,20 @@ def flat_values(ground: GroundModel, goals: np.ndarray | None = None) -> np.ndar
 
 
 def _can_reach(ground: GroundModel, goals: np.ndarray) -> np.ndarray:
-    """Mask of the ground states from which some path leads to a goal state."""
-    before: list[list[int]] = [[] for _ in range(len(ground))]
-    for i in np.flatnonzero(~ground.terminal).tolist():
-        for action in ground.actions[i]:
-            for j in ground.row(i, action)[0].tolist():
-                before[j].append(i)
+    """Mask of the ground states from which some path leads to a goal state (a breadth-first
+    search back along the ground model's outcomes, a layer a step)."""
+    arrays = ground.arrays
+    source = np.repeat(ground.pair_state, np.diff(arrays.outcome_start))
+    by_target = np.argsort(arrays.next_state, kind="stable")
+    before = source[by_target]  # the states leading into each state, grouped by state
+    first = np.zeros(len(ground) + 1, dtype=np.int64)
+    np.cumsum(np.bincount(arrays.next_state, minlength=len(ground)), out=first[1:])
     reach = goals.copy()
-    todo = np.flatnonzero(goals).tolist()
-    while todo:
-        for i in before[todo.pop()]:
-            if not reach[i]:
-                reach[i] = True
-                todo.append(i)
+    frontier = np.flatnonzero(goals)
+    while len(frontier):
+        came = before[ranges(first[frontier], first[frontier + 1])]
+        frontier = np.unique(came[~reach[came]])
+        reach[frontier] = True
     return reach
 
 
@@ -542,6 +624,7 @@ class _RecursiveSolver:
         self.betas = np.array([1.0, *sorted(gammas)])
         self._beta_index = {float(b): i for i, b in enumerate(self.betas)}
         self._primitive: dict[tuple[int, Action], Row] = {}
+        self._weights: np.ndarray | None = None  # (discounts, ground outcomes)
         self.solved: dict[GroundedSubtask, SubtaskSolution] = {}
 
     def solution(self, node: GroundedSubtask) -> SubtaskSolution:
@@ -558,10 +641,17 @@ class _RecursiveSolver:
             return self.solution(ref.subtask).option(i)
         action = ref.action
         assert action is not None  # a child runs a subtask or a primitive action
+        ground = self.ground
+        if action in ground.actions[i]:  # a view of every ground outcome's discounted weights
+            if self._weights is None:
+                self._weights = np.outer(self.betas, ground.arrays.probability)
+            j = ground.pair(i, action)
+            lo, hi = int(ground.arrays.outcome_start[j]), int(ground.arrays.outcome_start[j + 1])
+            return (ground.arrays.next_state[lo:hi], self._weights[:, lo:hi]), 1.0
         key = (i, action)
         row = self._primitive.get(key)
         if row is None:
-            idx, prob = self.ground.row(i, action)
+            idx, prob = ground.row(i, action)
             row = self._primitive[key] = (idx, np.outer(self.betas, prob))
         return row, 1.0
 
