@@ -459,12 +459,25 @@ def flat_values(ground: GroundModel, goals: np.ndarray | None = None) -> np.ndar
     """
     goals = ground.terminal if goals is None else goals & ground.terminal
     out = np.where(goals, 0.0, np.inf)
+    live, problem = flat_problem(ground, goals)
+    if problem is None:
+        return out
+    with np.errstate(invalid="ignore"):  # -inf minus -inf, where both are dead ends
+        v, _, _ = _solve(problem)
+    out[live] = -v[: len(live)]
+    return out
+
+
+def flat_problem(ground: GroundModel, goals: np.ndarray) -> tuple[np.ndarray, _Problem | None]:
+    """The states that can reach a goal (``live``) and their problem, in steps to maximise
+    (-1 a step); states that cannot follow as dead ends (no choices, value -inf).  None when
+    no state is live.  Built from the ground model's arrays, with no loop per state."""
     # States with no path to a goal are dead ends too; leaving them out keeps value
     # iteration from counting their endless loops one step a sweep.
     hopeful = _can_reach(ground, goals) & ~ground.terminal
     live = np.flatnonzero(hopeful)
     if len(live) == 0:
-        return out
+        return live, None
     dead = np.flatnonzero(~hopeful & ~goals)
     local = np.full(len(ground), -1, dtype=np.int64)
     local[live] = np.arange(len(live))
@@ -477,20 +490,16 @@ def flat_values(ground: GroundModel, goals: np.ndarray | None = None) -> np.ndar
     nxt = local[arrays.next_state]
     keep = pair_live[o_pair_all] & (nxt >= 0)
     renumber = np.cumsum(pair_live) - 1
-    n_pairs = int(pair_live.sum())
     problem = _Problem(
         len(live) + len(dead),
         local[ground.pair_state[pair_live]],
-        -np.ones(n_pairs),
+        -np.ones(int(pair_live.sum())),
         renumber[o_pair_all[keep]],
         nxt[keep],
         arrays.probability[keep],
         stuck=-np.inf,
     )
-    with np.errstate(invalid="ignore"):  # -inf minus -inf, where both are dead ends
-        v, _, _ = _solve(problem)
-    out[live] = -v[: len(live)]
-    return out
+    return live, problem
 
 
 def _can_reach(ground: GroundModel, goals: np.ndarray) -> np.ndarray:
@@ -641,18 +650,20 @@ class _RecursiveSolver:
             return self.solution(ref.subtask).option(i)
         action = ref.action
         assert action is not None  # a child runs a subtask or a primitive action
-        ground = self.ground
-        if action in ground.actions[i]:  # a view of every ground outcome's discounted weights
-            if self._weights is None:
-                self._weights = np.outer(self.betas, ground.arrays.probability)
-            j = ground.pair(i, action)
-            lo, hi = int(ground.arrays.outcome_start[j]), int(ground.arrays.outcome_start[j + 1])
-            return (ground.arrays.next_state[lo:hi], self._weights[:, lo:hi]), 1.0
         key = (i, action)
         row = self._primitive.get(key)
         if row is None:
-            idx, prob = ground.row(i, action)
-            row = self._primitive[key] = (idx, np.outer(self.betas, prob))
+            ground = self.ground
+            if action in ground.actions[i]:  # a view of the table of discounted weights
+                if self._weights is None:
+                    self._weights = np.outer(self.betas, ground.arrays.probability)
+                j = ground.pair(i, action)
+                lo, hi = ground.arrays.outcome_start[j : j + 2].tolist()
+                row = (ground.arrays.next_state[lo:hi], self._weights[:, lo:hi])
+            else:
+                idx, prob = ground.row(i, action)
+                row = (idx, np.outer(self.betas, prob))
+            self._primitive[key] = row
         return row, 1.0
 
     def _choices(self, node: GroundedSubtask) -> _Choices:
