@@ -16,10 +16,11 @@ import numpy as np
 from gymnasium import spaces
 from pydantic import BaseModel, ValidationError
 
+from palm_framework.analysis.starts import can_sample_starts, draw_start, reachable_starts
 from palm_framework.envs.observations import ObservationCodec
 from palm_framework.errors import ProblemsError, problems_from_validation
 from palm_framework.plugins import default_registry, validate_settings
-from palm_framework.protocols import Domain, RendersRGB, Task
+from palm_framework.protocols import Domain, HasFailure, RendersRGB, Task
 from palm_framework.state import Action, State
 
 RENDER_MODES = ("ansi", "rgb_array")
@@ -183,10 +184,7 @@ class PalmEnv(gym.Env[Any, np.int64]):
             )
         if self.starts not in STARTS:
             raise ValueError(f"starts must be one of {', '.join(STARTS)}, got {self.starts!r}")
-        if self.starts == "sample" and not (
-            callable(getattr(probe, "sample_start", None))
-            or callable(getattr(probe, "transitions", None))
-        ):
+        if self.starts == "sample" and not can_sample_starts(probe):
             raise ValueError(
                 "starts='sample' needs tasks that sample their starts or have exact "
                 f"transitions; domain {self.domain.name!r}'s have neither"
@@ -196,22 +194,14 @@ class PalmEnv(gym.Env[Any, np.int64]):
     def _draw_start(self, task: Task) -> State:
         if self.starts == "task":
             return task.initial_state()
-        sample_start = getattr(task, "sample_start", None)
-        if callable(sample_start):
-            return sample_start(self.np_random)
-        states = self._start_candidates(task)
-        return states[int(self.np_random.integers(len(states)))]
+        return draw_start(task, self.np_random, self._start_candidates)
 
     def _start_candidates(self, task: Task) -> list[State]:
         """The non-terminal states reachable in ``task``, remembered per distinct task."""
         key = (task.initial_state(), repr(task.static_objects))
         found = self._reachable.get(key)
         if found is None:
-            from palm_framework.analysis.optimal import reachable_states
-
-            found = [s for s in reachable_states(task) if not task.is_terminal(s)]
-            if not found:
-                raise ValueError(f"{task.domain}: no non-terminal state to start from")
+            found = reachable_starts(task)
             if len(self._reachable) >= _START_CACHE:
                 self._reachable.clear()
             self._reachable[key] = found
@@ -220,8 +210,7 @@ class PalmEnv(gym.Env[Any, np.int64]):
     def _info(self, state: State, terminal: bool) -> dict[str, Any]:
         if not terminal:
             return {"goal": False, "failure": False}
-        is_failure = getattr(self.task, "is_failure", None)
-        failure = callable(is_failure) and bool(is_failure(state))
+        failure = isinstance(self.task, HasFailure) and bool(self.task.is_failure(state))
         return {"goal": not failure, "failure": failure}
 
     def decode(self, observation: Any) -> State:

@@ -2,9 +2,10 @@
 
 By default every episode of a trial starts from the task's ``initial_state()``.  With
 ``"starts": "sample"`` in an experiment file the runner draws a new start before each
-episode: the task's own ``sample_start(rng)`` where it has one (a Gymnasium env's
-``reset``), else a state drawn uniformly among the non-terminal states reachable from its
-start (a task with exact transitions, such as the built-in Taxi and Cleanup).  The agent
+episode by the rule of :mod:`palm_framework.analysis.starts`: the task's own
+``sample_start(rng)`` where it has one (a Gymnasium env's ``reset``), else a state drawn
+uniformly among the non-terminal states reachable from its start (a task with exact
+transitions, such as the built-in Taxi and Cleanup).  The agent
 sees the task through :class:`EpisodeStarts`, whose ``initial_state()`` is the episode's
 start, so no agent kind needs to know.
 
@@ -21,8 +22,9 @@ from typing import Any
 
 import numpy as np
 
+from palm_framework.analysis.starts import StartError, draw_start, reachable_starts
 from palm_framework.errors import RunError
-from palm_framework.protocols import HasStartDistribution, HasTransitions, SamplesStarts, Task
+from palm_framework.protocols import HasStartDistribution, HasTransitions, Task
 from palm_framework.state import State
 
 STARTS = ("task", "sample")
@@ -64,27 +66,15 @@ class EpisodeStarts:
 
     def draw(self, rng: np.random.Generator) -> State:
         """Draw the next episode's start from ``rng`` and make it the initial state."""
-        if isinstance(self.task, SamplesStarts):
-            self._start = self.task.sample_start(rng)
-        else:
-            states = self._candidates()
-            self._start = states[int(rng.integers(len(states)))]
+        try:
+            self._start = draw_start(self.task, rng, self._candidates)
+        except StartError as err:
+            raise RunError(f"'starts': 'sample': {err}") from None
         return self._start
 
-    def _candidates(self) -> list[State]:
+    def _candidates(self, task: Task) -> list[State]:
         if self._reachable is None:
-            if not isinstance(self.task, HasTransitions):
-                raise RunError(
-                    f"'starts': 'sample' needs a task that samples its starts or has exact "
-                    f"transitions; {self.task.domain}'s has neither"
-                )
-            from palm_framework.analysis.optimal import reachable_states
-
-            task = self.task
-            found = [s for s in reachable_states(task) if not task.is_terminal(s)]
-            if not found:
-                raise RunError(f"{task.domain}: no non-terminal state to start from")
-            self._reachable = found
+            self._reachable = reachable_starts(task)
         return self._reachable
 
 
