@@ -574,7 +574,10 @@ class _Checker:
             params=tuple(sub.params.items()),
             goal=goal,
             failure=failure,
-            features=features,  # type: ignore[arg-type]
+            # every feature's expression is set here: one that failed added a problem
+            features=(
+                None if features is None else tuple((f, e) for f, e in features if e is not None)
+            ),
             children=tuple(c for c in children if c is not None),
             share_model_across=frozenset(sub.share_model_across),
             planner=planner,
