@@ -452,8 +452,9 @@ class Agent(Protocol):
     primitive steps only through the :class:`~palm_framework.agent.episode.Episode` it is
     given, so steps, rewards, decisions and the cap are counted alike for every kind.
 
-    Optional capability: subtask models that can be saved, loaded, inspected
-    (:class:`HasSubtaskModels`).
+    Optional capabilities: subtask models that can be saved, loaded, inspected
+    (:class:`HasSubtaskModels`); learning that can be frozen for evaluation episodes
+    (:class:`FreezesLearning`).
     """
 
     task: Task
@@ -464,6 +465,19 @@ class Agent(Protocol):
         """Act from the non-terminal ``state`` until the task ends or ``episode.capped``;
         return the last state."""
         ...
+
+
+@runtime_checkable
+class FreezesLearning(Protocol):
+    """An optional capability of an :class:`Agent`: learning can be switched off.
+
+    Probed by the runner for an experiment's ``"evaluate"`` episodes, which a copy of the
+    agent plays with ``learning`` set to False (greedy, no model or value updated; see
+    :mod:`palm_framework.experiments.evaluation`).  An agent without it cannot be evaluated,
+    and the run says so by name.  PALM, Q-learning and R-MAXQ have it.
+    """
+
+    learning: bool
 
 
 @runtime_checkable

@@ -57,7 +57,14 @@ from palm_framework.experiments.starts import (
     start_roots,
 )
 from palm_framework.experiments.stats import MeanCI, mean_ci
-from palm_framework.protocols import Agent, AgentContext, EpisodeResult, HasSubtaskModels, Task
+from palm_framework.protocols import (
+    Agent,
+    AgentContext,
+    EpisodeResult,
+    FreezesLearning,
+    HasSubtaskModels,
+    Task,
+)
 from palm_framework.transfer.given import given_factory
 from palm_framework.transfer.store import ModelRecord, export_model, install, task_problems
 from palm_framework.transfer.store import save_models as save
@@ -176,10 +183,11 @@ def run_trial(
     starts = EpisodeStarts(task) if spec.starts == "sample" else None
     palm, env_rng = make_agent(experiment, agent, starts or task, trial, registry)
     plan = TrialPlan(experiment, agent, trial, task, starts)
-    if plan.evaluates and not hasattr(palm, "learning"):
+    if plan.evaluates and not isinstance(palm, FreezesLearning):
         raise RunError(
             f"agent {agent.spec.label!r} (kind {agent.spec.kind}) cannot freeze its learning "
-            "(it has no 'learning' attribute), so it cannot be evaluated: drop 'evaluate'"
+            "(it has no 'learning' attribute: palm_framework.protocols.FreezesLearning), so it "
+            "cannot be evaluated: drop 'evaluate'"
         )
     label = agent.spec.label
     for episode in range(1, spec.episodes + 1):

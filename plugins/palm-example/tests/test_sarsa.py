@@ -97,3 +97,14 @@ def test_runs_end_to_end_learns_and_repeats_under_its_seed(
     assert sarsa_rows(registry, tmp_path / "b", trials=2, episodes=120) == rows
     other = sarsa_rows(registry, tmp_path / "c", trials=2, episodes=120, seed=1)
     assert [r["steps"] for r in other] != [r["steps"] for r in rows]
+
+
+def test_evaluation_of_a_kind_that_cannot_freeze_its_learning_is_refused_by_name(
+    registry: PluginRegistry, tmp_path: Path
+) -> None:
+    # SARSA declares no 'learning' switch (palm_framework.protocols.FreezesLearning), so
+    # evaluation episodes, which a frozen copy plays, cannot be run for it.
+    from palm_framework.errors import RunError
+
+    with pytest.raises(RunError, match=r"'sarsa' \(kind sarsa\) cannot freeze its learning"):
+        sarsa_rows(registry, tmp_path, episodes=4, trials=1, evaluate={"every": 2, "episodes": 1})
