@@ -471,3 +471,35 @@ def test_palm_with_brtdp_everywhere_settles_on_the_optimal_15_steps() -> None:
     assert steps[0] > 15  # it had to learn
     assert steps[-30:] == [15] * 30
     assert {type(m.planner) for m in agent.models.values()} == {BRTDP}
+
+
+def test_a_change_log_rereads_only_changed_rows_with_the_same_episodes(monkeypatch) -> None:
+    """R-MAX's change log tells BRTDP which rows to read again at a new version; reading
+    every remembered row instead (a model without the log) gives the same episodes."""
+    registry = planner_registry()
+    hierarchy = expert_hierarchy_with({"name": "brtdp"}, registry)
+    options = TaxiOptions(layout="classic", fickle_probability=0.3)
+    reads: list[int] = []
+    original = BRTDP._read
+
+    def counted(self, model, state):
+        reads[-1] += 1
+        return original(self, model, state)
+
+    monkeypatch.setattr(BRTDP, "_read", counted)
+
+    def run() -> list[int]:
+        reads.append(0)
+        task = TaxiDomain().sample_task(options, np.random.default_rng(0))
+        agent = PalmAgent(hierarchy, task, registry, 0)
+        env = np.random.default_rng(0)
+        return [agent.run_episode(env).steps for _ in range(40)]
+
+    with_log = run()
+
+    class NoModelHasIt:  # the capability check of a model without the change log
+        pass
+
+    monkeypatch.setattr(brtdp_module, "HasChangeLog", NoModelHasIt)
+    assert run() == with_log
+    assert reads[0] < reads[1] / 2

@@ -51,7 +51,7 @@ from pydantic import BaseModel, ConfigDict, Field
 
 from palm_framework.hookspecs import hookimpl
 from palm_framework.planners.model_cache import ModelCache
-from palm_framework.protocols import IMAGINED, LearnedModel, Outcome
+from palm_framework.protocols import IMAGINED, HasChangeLog, LearnedModel, Outcome
 from palm_framework.util.draws import BufferedDraws
 from palm_framework.util.ties import TIE_TOLERANCE
 
@@ -166,6 +166,7 @@ class _Entry:
         "lo0",
         "low_abs",
         "low_live",
+        "mark",
         "preds",
         "ref",
         "rows",
@@ -181,6 +182,8 @@ class _Entry:
     def forget_all(self) -> None:
         """Back to a first sight of the model."""
         self.version: int | None = None
+        #: the model's change mark when its rows were last brought up to date (HasChangeLog)
+        self.mark: Any = None
         self.gamma = 1.0
         #: state -> its row, or False for an absorbing state (bounds 0)
         self.rows: dict[int, _Row | bool] = {IMAGINED: False}
@@ -416,9 +419,18 @@ class BRTDP:
         entry.gamma = gamma
         entry.version = model.version
         entry.decisions = {}
+        # A model with a change log says which states to read again: every other row is as
+        # it was, so it would compare equal below (the same rows in the same order, so the
+        # same shuffles drawn).  Without one, or when its log restarted, every row is read.
+        stale: set[int] | None = None
+        if isinstance(model, HasChangeLog):
+            if entry.mark is not None:
+                logged = model.changed_since(entry.mark)
+                stale = None if logged is None else set(logged)
+            entry.mark = model.change_mark()
         changed: list[int] = []
         for s, old in list(entry.rows.items()):
-            if s == IMAGINED:
+            if s == IMAGINED or (stale is not None and s not in stale):
                 continue
             acts, outs = self._read(model, s)
             if old is False:
