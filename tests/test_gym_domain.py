@@ -223,10 +223,31 @@ def test_truncation_is_the_step_cap() -> None:
     for _ in range(3):
         state, _, done = task.step(state, Action("west"), rng)  # into the wall: never ends
         assert not done
-    with pytest.raises(RunError, match="truncated the episode at step 3"):
-        task.step(state, Action("west"), rng)
+    # FrozenLake's states can be restored, so a step past the truncation (a checker's or
+    # Phase 1's repeated probe of one state) begins a new episode of the env, whose
+    # TimeLimit counts anew
+    counted = []
+    for _ in range(4):
+        state, _, done = task.step(state, Action("west"), rng)
+        assert not done
+        counted.append(task._steps)
+    assert counted == [1, 2, 3, 1]
     task.initial_state()  # a reset starts a new episode
     task.step(task.initial_state(), Action("west"), rng)
+
+
+def test_a_simulator_refuses_to_step_past_its_truncation() -> None:
+    task = task_of("PalmTestCorridor-v0", max_episode_steps=2)
+    assert task.step_cap == 2
+    state, rng = task.initial_state(), np.random.default_rng(0)
+    steps = 0
+    while steps < 2:
+        state, _, done = task.step(state, Action("a0" if steps % 2 else "a1"), rng)
+        steps += 1
+        if done:  # ended before the cap: draw another start
+            state, steps = task.initial_state(), 0
+    with pytest.raises(RunError, match="truncated the episode at step 2"):
+        task.step(state, Action("a1"), rng)
 
 
 # --------------------------------------------------------------------------- exact model
@@ -524,3 +545,13 @@ def test_a_copied_agent_keeps_its_planners_work() -> None:
     assert twin["cache"].get(model) is None and cache.get(model) == {"plan": 1}
     twin["cache"].entry(twin["model"])["plan"] = 2
     assert cache.get(model) == {"plan": 1}  # the original's work is its own
+
+
+@pytest.mark.parametrize("env_id", ["Taxi-v4", "FrozenLake-v1"])
+def test_the_toy_text_adapters_pass_the_domain_checker(env_id: str) -> None:
+    # The checker samples each (state, action) hundreds of times from one state: more steps
+    # than the env's TimeLimit, which a restorable env counts per probe, not in total.
+    from palm_framework.testing import check_domain
+
+    report = check_domain(default_registry().domain(f"gym:{env_id}"), states=4, samples=120)
+    assert report.ok, "\n".join(report.lines())

@@ -126,19 +126,26 @@ class GymTask:
     ) -> tuple[State, float, bool]:
         """Step the env from ``state`` (its current state, or any state where the adapter
         maps states to the env's table), drawing from ``rng``."""
+        moved = state is not self._current and state != self._current
+        if self._restores and (moved or self._truncated):
+            # A step from elsewhere, or past a truncation (a checker's or Phase 1's probe),
+            # begins a new episode of the env, so its TimeLimit counts from here: reset with
+            # a fixed seed (the next step hands the env the agent's stream again), then
+            # restore the state.
+            self._reset(0)
+            self._unwrapped.s = self.adapter.index(state)
+            self._current = state
+        elif moved:
+            raise RunError(
+                f"{self.domain} is a simulator: it steps only from its current state, "
+                f"not from {self.adapter.render(state)!r}"
+            )
         if self._truncated:
             raise RunError(
                 f"{self.domain} truncated the episode at step {self._steps} (its TimeLimit), "
                 f"but the agent's step cap is larger; set the agent's step_cap to at most "
                 f"{self._steps}, or the option max_episode_steps"
             )
-        if state is not self._current and state != self._current:
-            if not self._restores:
-                raise RunError(
-                    f"{self.domain} is a simulator: it steps only from its current state, "
-                    f"not from {self.adapter.render(state)!r}"
-                )
-            self._unwrapped.s = self.adapter.index(state)
         if rng is not self._rng:
             self._unwrapped.np_random = rng
             self._rng = rng
