@@ -20,7 +20,7 @@ if a small system asks.
 
 from __future__ import annotations
 
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Container, Sequence
 
 import numpy as np
 
@@ -404,6 +404,52 @@ class FlatModel:
                     nexts = self._successors(x)
                 for y in nexts:
                     if y not in seen:
+                        seen.add(y)
+                        order.append(y)
+
+    def reachable_outside(
+        self,
+        root: int,
+        refresh: Callable[[list[int]], None],
+        known: Container[int],
+        limit: int,
+    ) -> list[int] | None:
+        """Slots reachable from slot ``root`` without entering a state whose id is in
+        ``known`` (``root`` first), as :meth:`reachable` finds them; None once more than
+        ``limit`` are found.  ``known`` is meant to be closed under successors, so what this
+        finds is what :meth:`reachable` adds to it."""
+        ids = self.ids
+        order = [root]
+        seen = {root}
+        pos = 0
+        while True:
+            succ, fresh = self.succ, self.fresh
+            deferred = []
+            while pos < len(order):
+                x = order[pos]
+                pos += 1
+                if not fresh[x]:
+                    deferred.append(x)
+                    continue
+                nexts = succ[x]
+                if nexts is None:
+                    nexts = self._successors(x)
+                for y in nexts:
+                    if y not in seen and ids[y] not in known:
+                        seen.add(y)
+                        order.append(y)
+            if len(order) > limit:
+                return None
+            if not deferred:
+                return order
+            refresh(deferred)
+            succ = self.succ
+            for x in deferred:
+                nexts = succ[x]
+                if nexts is None:
+                    nexts = self._successors(x)
+                for y in nexts:
+                    if y not in seen and ids[y] not in known:
                         seen.add(y)
                         order.append(y)
 

@@ -26,7 +26,7 @@ import numpy as np
 from pydantic import BaseModel, Field
 
 from palm_framework.hookspecs import hookimpl
-from palm_framework.planners.flat_model import FlatModel, arrays_from_outcomes
+from palm_framework.planners.flat_model import FlatModel, PyRow, arrays_from_outcomes
 from palm_framework.planners.kernel import q_small, sweep, sweep_small
 from palm_framework.planners.model_cache import ModelCache
 from palm_framework.protocols import IMAGINED, HasChangeLog, HasOutcomeArrays, LearnedModel
@@ -71,6 +71,7 @@ class _Entry:
         "actions",
         "arrays",
         "bounds",
+        "fixed",
         "flat",
         "hit_report",
         "index",
@@ -97,6 +98,8 @@ class _Entry:
         self.actions: list[int] = []  # action id of every pair
         self.bounds: list[tuple[int, int]] = []  # per position: its pairs, (0, 0) if none
         self.hit_report: PlanReport | None = None
+        #: the plan's values are a fixed point bit for bit (a further sweep moves none)
+        self.fixed = False
         self.flat = FlatModel()  # the model's rows, kept between versions
         self.values: list[float] = []  # warm start: last value of each slot of ``flat``
         #: the model's declared capabilities, probed once (None: not yet)
@@ -138,6 +141,9 @@ class ValueIteration:
         self.last_report: PlanReport | None = None
         self.plans_computed = 0
         self.plans_reused = 0
+        #: extend a plan whose values are a fixed point instead of re-sweeping it (see
+        #: ``_extend``; off only to check that it changes nothing)
+        self.extend = True
         self._models: ModelCache[_Entry] = ModelCache(_Entry)
 
     # ------------------------------------------------------------------ public
@@ -158,6 +164,10 @@ class ValueIteration:
             alone = _imagined_only(model, state)
             if alone is not None:  # every action unknown: no sweep (docs/performance.md)
                 return self._plan_alone(model, entry, state, alone)
+        elif entry.fixed and entry.logged and self.extend:
+            found = self._extend(model, entry, state)
+            if found is not None:  # the plan's states kept as they are (docs/performance.md)
+                return found
         roots = [*entry.roots, state] if entry.version == version else [state]
         sol = self._compute(model, entry, roots)
         bounds = [(0, 0)] * len(sol.states)
@@ -173,6 +183,7 @@ class ValueIteration:
         entry.actions = sol.pair_action
         entry.bounds = bounds
         r = sol.report
+        entry.fixed = r.max_delta == 0.0
         entry.hit_report = PlanReport(r.states, 0, r.max_delta, r.converged, cached=True)
         self.plans_computed += 1
         self.last_report = r
@@ -200,10 +211,119 @@ class ValueIteration:
         entry.qs = rewards
         entry.actions = list(model.actions(state))
         entry.bounds = [(0, len(rewards))]
+        entry.fixed = True  # Q = reward, nothing reachable: a further sweep moves nothing
         entry.hit_report = PlanReport(1, 0, 0.0, True, cached=True)
         self.plans_computed += 1
         self.last_report = PlanReport(1, 0, 0.0, True, cached=False)
         return self._choice(entry, 0)
+
+    def _extend(self, model: LearnedModel, entry: _Entry, state: int) -> int | None:
+        """Plan at ``state``, outside the cached plan, under the plan's version, when the
+        plan's values are a fixed point bit for bit (``entry.fixed``): the plan for the roots
+        and ``state`` then is the cached one plus the states only ``state`` reaches.
+
+        Why it is exact: the cached plan's states are closed under successors and their rows
+        are unchanged, so re-sweeping them (what solving every root again does) gives their
+        values, and so their Q, bit for bit again; the sweeps stop by the largest change, to
+        which they add 0.  So solving the new states alone, the old values held as constant
+        columns (same entries, same order, same arithmetic), gives the same values, sweeps
+        and Q.  The positions of the new states differ (appended), which no choice depends
+        on; the policy is reset as a replan resets it.  None: not done here (more than
+        ``SMALL_SYSTEM`` new states), solve as before.
+        """
+        flat, values, known = entry.flat, entry.values, entry.index
+        alone = _imagined_only(model, state)
+        if alone is not None:  # Q = reward, value their max: exact, as in _plan_alone
+            slot = flat.slot(state)
+            if len(values) < len(flat):
+                values.extend([0.0] * (len(flat) - len(values)))
+            best = max(alone)
+            moved = abs(best - values[slot])  # the first sweep's change; the next one's is 0
+            values[slot] = best
+            order, sweeps, delta, converged = [slot], 1, moved, True
+            if moved >= self.settings.max_delta:
+                if self.settings.max_sweeps > 1:
+                    sweeps, delta = 2, 0.0
+                else:
+                    converged = False
+            q, actions, bounds_new = alone, list(model.actions(state)), [(0, len(alone))]
+        else:
+            order_found = flat.reachable_outside(
+                flat.slot(state), self._reader(model, entry), known, SMALL_SYSTEM
+            )
+            if order_found is None:
+                return None
+            order = order_found
+            if len(values) < len(flat):
+                values.extend([0.0] * (len(flat) - len(values)))
+            rows, python_row, ids = flat.rows, flat.python_row, flat.ids
+            slots: list[int] = []
+            found: list[PyRow] = []
+            active: list[int] = []
+            col: dict[int, int] = {}
+            for i, x in enumerate(order):
+                row = rows[x]
+                if row is None:
+                    row = python_row(x)
+                if row:
+                    col[x] = len(slots)
+                    active.append(i)
+                    slots.append(x)
+                    found.append(row)
+            consts: list[int] = []  # old states the new ones lead to, held constant
+            bounds = entry.bounds
+            local: list[PyRow] = []
+            for row in found:
+                pairs = []
+                for a, r, entries in row:
+                    kept = []
+                    for y, w in entries:
+                        c = col.get(y)
+                        if c is None:
+                            at = known.get(ids[y])
+                            # an old state with pairs (its pairs in the plan: its row in
+                            # ``flat`` may be unread, as ``_plan_alone`` leaves it)
+                            if at is not None and bounds[at][1]:
+                                c = col[y] = len(slots) + len(consts)
+                                consts.append(y)
+                        if c is not None:
+                            kept.append((c, w))
+                    pairs.append((a, r, tuple(kept)))
+                local.append(tuple(pairs))
+            fixed_rows: list[PyRow] = [((-1, values[y], ()),) for y in consts]
+            s = self.settings
+            v, sweeps, delta, converged = sweep_small(
+                local + fixed_rows,
+                [values[x] for x in slots] + [values[y] for y in consts],
+                s.max_delta,
+                s.max_sweeps,
+            )
+            q = q_small(local, v)
+            for x, value in zip(slots, v, strict=False):
+                values[x] = value
+            actions = [a for row in local for a, _, _ in row]
+            bounds_new = [(0, 0)] * len(order)
+            at = 0
+            for i, row in zip(active, local, strict=True):
+                bounds_new[i] = (at, at + len(row))
+                at += len(row)
+        base, qbase = len(entry.states), len(entry.qs)
+        ids = flat.ids
+        for i, x in enumerate(order):
+            sid = ids[x]
+            entry.index[sid] = base + i
+            entry.states.append(sid)
+        entry.bounds.extend([(lo + qbase, hi + qbase) if hi else (0, 0) for lo, hi in bounds_new])
+        entry.qs.extend(q)  # the plan's own lists (made for it, never handed out)
+        entry.actions.extend(actions)
+        entry.roots.append(state)
+        entry.policy = {}
+        entry.fixed = alone is not None or delta == 0.0
+        n = len(entry.states)
+        entry.hit_report = PlanReport(n, 0, delta, converged, cached=True)
+        self.plans_computed += 1
+        self.last_report = PlanReport(n, sweeps, delta, converged, cached=False)
+        return self._choice(entry, entry.index[state])
 
     @staticmethod
     def _still_valid(model: LearnedModel, entry: _Entry) -> bool:
@@ -275,7 +395,9 @@ class ValueIteration:
         value of ``states[i]``; ``q`` has an entry for every reachable state with actions.
         """
         self._check_root(model, state)
-        sol = self._compute(model, self._models.entry(model), [state])
+        entry = self._models.entry(model)
+        sol = self._compute(model, entry, [state])
+        entry.fixed = False  # the warm values moved under the cached plan
         self.last_report = sol.report
         values = np.zeros(len(sol.states))
         values[sol.active] = sol.v
