@@ -153,10 +153,15 @@ class ValueIteration:
         entry = self._models.get(model)
         if entry is not None:
             pos = entry.index.get(state)
-            if pos is not None and entry.bounds[pos][1] and self._still_valid(model, entry):
+            if (
+                pos is not None
+                and entry.bounds[pos][1]
+                and (entry.version == model.version or self._still_valid(model, entry))
+            ):
                 self.plans_reused += 1
                 self.last_report = entry.hit_report
-                return self._choice(entry, pos)
+                found = entry.policy.get(pos)  # what _choice returns once drawn
+                return self._choice(entry, pos) if found is None else found
         self._check_root(model, state)
         entry = self._models.entry(model)
         version = model.version
@@ -518,14 +523,19 @@ def _imagined_only(model: LearnedModel, state: int) -> list[float] | None:
     (each action unknown to R-MAX), else None: then nothing is reachable and Q is the
     reward, so a plan needs no sweep."""
     rewards = []
+    outcomes = model.outcomes
+    last: object = None  # the last outcome list found to qualify (R-MAX shares one)
+    reward = 0.0
     for action in model.actions(state):
-        outs = model.outcomes(state, action)
-        if len(outs) != 1:
-            return None
-        p, nxt, r, _ = outs[0]
-        if nxt != IMAGINED or p != 1.0:
-            return None
-        rewards.append(float(r))
+        outs = outcomes(state, action)
+        if outs is not last:
+            if len(outs) != 1:
+                return None
+            p, nxt, r, _ = outs[0]
+            if nxt != IMAGINED or p != 1.0:
+                return None
+            last, reward = outs, float(r)
+        rewards.append(reward)
     return rewards
 
 
