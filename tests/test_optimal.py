@@ -404,3 +404,19 @@ def test_report_lists_the_flat_optimum_and_every_agent(registry, hierarchies):
     ]:
         assert rows[label][1:4] == [name, "15.0000", "+0.0000"]
         assert rows[label][6] == "safe"
+
+
+def test_a_subtask_whose_goal_holds_nowhere_is_named(registry, hierarchies):
+    # navigate's goal can never hold on a 5 x 5 grid; a static check cannot see it (both
+    # sides are ints), the exact analysis can: each grounding is named by palm optimum.
+    def off_the_grid(data):
+        data["subtasks"]["navigate"]["goal"] = "taxi.x == d.x + 10 and taxi.y == d.y"
+
+    broken = hierarchy_from(registry, "taxi-expert", off_the_grid)
+    task = preset_task(registry, "taxi-classic")
+    result = recursive_solution(broken, task)
+    assert result.expected_steps == np.inf
+    assert result.goal_never_reached == tuple(f"navigate({d})" for d in "BGRY")
+    assert recursive_solution(hierarchies["palm-et"], task).goal_never_reached == ()
+    report = optimum_report({"et": broken}, task)
+    assert "et: navigate(R) can never reach its goal: it holds at none of the 101" in report

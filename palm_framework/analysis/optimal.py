@@ -617,6 +617,9 @@ class RecursiveResult:
     decision_states: int  # of those, the ones the composed policy visits from the start
     checks: list[AbstractionCheck]
     solutions: dict[str, SubtaskSolution]
+    #: grounded subtasks (labels) whose goal holds at none of the task's reachable states:
+    #: they can never reach it, whatever they do
+    goal_never_reached: tuple[str, ...] = ()
 
     @property
     def abstraction_safe(self) -> bool:
@@ -635,6 +638,8 @@ class _RecursiveSolver:
         self._primitive: dict[tuple[int, Action], Row] = {}
         self._weights: np.ndarray | None = None  # (discounts, ground outcomes)
         self.solved: dict[GroundedSubtask, SubtaskSolution] = {}
+        #: per grounded subtask, at how many reachable ground states its goal holds
+        self.goal_states: dict[GroundedSubtask, int] = {}
 
     def solution(self, node: GroundedSubtask) -> SubtaskSolution:
         found = self.solved.get(node)
@@ -673,6 +678,7 @@ class _RecursiveSolver:
         """
         ground = self.ground
         endings = np.array([node.ending(s) for s in ground.states], dtype=np.int64)
+        self.goal_states[node] = int(np.count_nonzero(endings == Ending.GOAL))
         running = (endings == Ending.RUNNING) & ~ground.terminal
         dom = np.flatnonzero(running)
         local = np.full(len(ground), -1, dtype=np.int64)
@@ -957,6 +963,7 @@ def recursive_solution(
         sum(map(len, visits.values())),
         checks,
         {node.label: sol for node, sol in solver.solved.items()},
+        tuple(sorted(node.label for node, n in solver.goal_states.items() if n == 0)),
     )
 
 
@@ -1004,6 +1011,11 @@ def optimum_report(hierarchies: Mapping[str, Hierarchy], task: Task) -> str:
         ]
         if result.finish_probability < 1.0 - 1e-9:
             notes.append(f"  {label}: ends with probability {result.finish_probability:.6f}")
+        notes += [
+            f"  {label}: {name} can never reach its goal: it holds at none of the "
+            f"{len(ground)} reachable ground states"
+            for name in result.goal_never_reached
+        ]
     lines += [
         "",
         "states: (subtask, ground state) pairs solved; visited: those where a subtask chooses "
