@@ -498,7 +498,7 @@ def _run_claimed(
         )
         print(format_summary(summarize_evaluation(rows, spec.episodes, last), last, title))
     print(f"episodes: {path}")
-    for line in _write_results(out, plot=not args.no_plot):
+    for line in _write_results(out, plot=not args.no_plot, experiment=experiment):
         print(line)
     if not args.no_report and os.environ.get("PALM_REPORT", "1") != "0":
         from palm_framework.pictures.report import write_report
@@ -604,16 +604,34 @@ def _resumed_experiment(args: argparse.Namespace, registry: Any) -> Any:
     return experiment
 
 
-def _write_results(folder: Path, plot: bool) -> list[str]:
-    """Write the run's summary table (and plot); the lines saying where they went."""
+def _write_results(folder: Path, plot: bool, experiment: Any = None) -> list[str]:
+    """Write the run's summary table (and plot); the lines saying where they went.  Warn of
+    agents that never reached the goal, naming the subtasks that can never reach theirs
+    where the exact analysis of ``experiment``'s task finds them."""
+    from palm_framework.experiments.diagnosis import subtasks_never_done
     from palm_framework.experiments.plot import plot_run
     from palm_framework.experiments.run_folder import read_run
-    from palm_framework.experiments.summary import goal_warnings, run_summary, write_summary
+    from palm_framework.experiments.summary import (
+        agents_never_at_goal,
+        goal_warnings,
+        run_summary,
+        write_summary,
+    )
 
     run = read_run(folder)
     csv_path, md_path = write_summary(run, run_summary(run))
     for warning in goal_warnings(run.rows, run.labels):
         print(f"warning: {warning}", file=sys.stderr)
+    never = agents_never_at_goal(run.rows, run.labels)
+    if never and experiment is not None:
+        for agent, names in subtasks_never_done(experiment, never).items():
+            print(
+                f"warning: agent {agent}: the exact analysis of trial 0's task finds that "
+                f"{', '.join(names)} can never reach "
+                f"{'its goal' if len(names) == 1 else 'their goals'} (it holds at none of "
+                "the reachable states)",
+                file=sys.stderr,
+            )
     lines = [f"summary: {md_path} (and {csv_path.name})"]
     if plot:
         lines.append(f"plot: {plot_run(run)}")

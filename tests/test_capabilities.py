@@ -338,6 +338,31 @@ def test_palm_run_warns_when_an_agent_never_reached_the_goal(
     assert "agent fine:" not in summary
 
 
+def test_palm_run_names_the_subtasks_that_can_never_reach_their_goal(
+    registry, tmp_path, monkeypatch, capsys
+) -> None:
+    hierarchy = json.loads((ROOT / "hierarchies" / "taxi-expert.json").read_text())
+    hierarchy["name"] = "taxi-nav-off-the-grid"
+    hierarchy["subtasks"]["navigate"]["goal"] = "taxi.x == d.x + 10 and taxi.y == d.y"
+    nav = write(tmp_path, hierarchy, "nav.json")
+    agents = [
+        {"label": "lost", "hierarchy": str(nav)},
+        {"label": "fine", "hierarchy": "taxi-expert"},
+    ]
+    path = write(tmp_path, experiment("taxi", agents))
+    code, _, err = run_cli(
+        registry, monkeypatch, capsys, "run", str(path), "--out", str(tmp_path / "run"),
+        "--quiet", "--no-plot",
+    )  # fmt: skip
+    assert code == 0
+    named = [line for line in err.splitlines() if "exact analysis" in line]
+    assert named == [
+        "warning: agent lost: the exact analysis of trial 0's task finds that navigate(B), "
+        "navigate(G), navigate(R), navigate(Y) can never reach their goals (it holds at none "
+        "of the reachable states)"
+    ]
+
+
 # --------------------------------------------------------------------------- strict settings
 
 

@@ -100,10 +100,9 @@ def run_summary(run: RunFolder) -> list[SummaryRow]:
     return summary_rows(run.rows, run.labels, run.summary_episodes)
 
 
-def goal_warnings(rows: list[dict[str, str]], labels: list[str]) -> list[str]:
-    """A warning per agent none of whose episodes reached the goal: its numbers measure
-    something else than learning the task (a subtask that cannot reach its goal, a step cap
-    too small, settings that never explore)."""
+def agents_never_at_goal(rows: list[dict[str, str]], labels: list[str]) -> dict[str, int]:
+    """The agents none of whose episodes reached the goal, in the experiment's order, with
+    their number of episodes."""
     episodes: dict[str, int] = {}
     reached: dict[str, int] = {}
     for row in rows:
@@ -111,11 +110,17 @@ def goal_warnings(rows: list[dict[str, str]], labels: list[str]) -> list[str]:
         episodes[agent] = episodes.get(agent, 0) + 1
         reached[agent] = reached.get(agent, 0) + (str(row.get("reached_goal")) == "1")
     order = [a for a in labels if a in episodes] + sorted(set(episodes) - set(labels))
+    return {agent: episodes[agent] for agent in order if reached[agent] == 0}
+
+
+def goal_warnings(rows: list[dict[str, str]], labels: list[str]) -> list[str]:
+    """A warning per agent none of whose episodes reached the goal: its numbers measure
+    something else than learning the task (a subtask that cannot reach its goal, a step cap
+    too small, settings that never explore)."""
     return [
-        f"agent {agent}: none of its {episodes[agent]} episodes reached the goal (check its "
+        f"agent {agent}: none of its {episodes} episodes reached the goal (check its "
         "hierarchy's goals and 'when' conditions, the step cap, its settings)"
-        for agent in order
-        if reached[agent] == 0
+        for agent, episodes in agents_never_at_goal(rows, labels).items()
     ]
 
 
