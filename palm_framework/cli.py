@@ -628,7 +628,7 @@ def _write_results(folder: Path, plot: bool, experiment: Any = None) -> list[str
             print(
                 f"warning: agent {agent}: the exact analysis of trial 0's task finds that "
                 f"{', '.join(names)} can never reach "
-                f"{'its goal' if len(names) == 1 else 'their goals'} (it holds at none of "
+                f"{'its goal' if len(names) == 1 else 'their goals'} (a goal true at none of "
                 "the reachable states)",
                 file=sys.stderr,
             )

@@ -358,7 +358,7 @@ def test_palm_run_names_the_subtasks_that_can_never_reach_their_goal(
     named = [line for line in err.splitlines() if "exact analysis" in line]
     assert named == [
         "warning: agent lost: the exact analysis of trial 0's task finds that navigate(B), "
-        "navigate(G), navigate(R), navigate(Y) can never reach their goals (it holds at none "
+        "navigate(G), navigate(R), navigate(Y) can never reach their goals (a goal true at none "
         "of the reachable states)"
     ]
 
