@@ -16,11 +16,11 @@ import math
 from typing import Any
 
 import numpy as np
-from pydantic import BaseModel, ValidationError
+from pydantic import BaseModel
 
 from palm_framework.abstract_space import AbstractSpace, Ending
 from palm_framework.protocols import IMAGINED, LearnerContext, PseudoRewards
-from palm_framework.testing.report import CheckReport, Collector, raised
+from palm_framework.testing.report import CheckReport, Collector, check_settings, raised
 
 #: Transitions fed to the learner: enough that each pair is tried dozens of times.
 UPDATES = 300
@@ -41,7 +41,7 @@ def check_learner(
     parsed: list[BaseModel] = []
     out.run(
         "Settings is a pydantic model and the settings validate",
-        lambda p: _settings(learner, settings, parsed, p),
+        lambda p: check_settings(learner, settings, parsed, p, "learner"),
     )
     if not parsed:
         return out.report
@@ -81,27 +81,6 @@ def _first(problems: list[str], limit: int = 5) -> list[str]:
     if len(problems) <= limit:
         return problems
     return [*problems[:limit], f"... and {len(problems) - limit} more like these"]
-
-
-def _settings(learner: Any, settings: Any, parsed: list[BaseModel], problems: list[str]) -> None:
-    model = getattr(learner, "Settings", None)
-    if not (isinstance(model, type) and issubclass(model, BaseModel)):
-        problems.append(
-            "Settings is not a pydantic BaseModel subclass; declare "
-            "`Settings = MySettings` on the learner class"
-        )
-        return
-    try:
-        value = (
-            settings if isinstance(settings, BaseModel) else model.model_validate(settings or {})
-        )
-    except ValidationError as err:
-        problems.append(
-            f"the {'given' if settings else 'default'} settings do not validate against "
-            f"{model.__name__}: {err.errors()[0]['msg']}; give every field a default"
-        )
-        return
-    parsed.append(value)
 
 
 def _space() -> AbstractSpace:

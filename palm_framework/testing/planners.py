@@ -14,11 +14,11 @@ import numbers
 from typing import Any
 
 import numpy as np
-from pydantic import BaseModel, ValidationError
+from pydantic import BaseModel
 
 from palm_framework.protocols import IMAGINED
 from palm_framework.testing.fake_model import FakeModel, fake_model
-from palm_framework.testing.report import CheckReport, Collector, raised
+from palm_framework.testing.report import CheckReport, Collector, check_settings, raised
 
 
 def sample_models() -> dict[str, FakeModel]:
@@ -65,7 +65,7 @@ def check_planner(
     parsed: list[BaseModel] = []
     out.run(
         "Settings is a pydantic model and the settings validate",
-        lambda p: _settings(planner, settings, parsed, p),
+        lambda p: check_settings(planner, settings, parsed, p, "planner"),
     )
     if not parsed:
         return out.report
@@ -83,27 +83,6 @@ def check_planner(
     out.run("is deterministic under a seed", lambda p: _deterministic(build, p))
     out.run("plans on the new version when the model changes", lambda p: _replans(build(), p))
     return out.report
-
-
-def _settings(planner: Any, settings: Any, parsed: list[BaseModel], problems: list[str]) -> None:
-    model = getattr(planner, "Settings", None)
-    if not (isinstance(model, type) and issubclass(model, BaseModel)):
-        problems.append(
-            "Settings is not a pydantic BaseModel subclass; declare "
-            "`Settings = MySettings` on the planner class"
-        )
-        return
-    try:
-        value = (
-            settings if isinstance(settings, BaseModel) else model.model_validate(settings or {})
-        )
-    except ValidationError as err:
-        problems.append(
-            f"the {'given' if settings else 'default'} settings do not validate against "
-            f"{model.__name__}: {err.errors()[0]['msg']}; give every field a default"
-        )
-        return
-    parsed.append(value)
 
 
 def _builds(build: Any, problems: list[str]) -> None:

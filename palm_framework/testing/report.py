@@ -11,6 +11,9 @@ from __future__ import annotations
 import traceback
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field
+from typing import Any
+
+from pydantic import BaseModel, ValidationError
 
 #: Problems of one check shown at most (the count of the others is given).
 MAX_SHOWN = 5
@@ -126,3 +129,28 @@ def raised(exc: BaseException) -> str:
         last = frames[-1]
         where = f" (at {last.filename.rsplit('/', 1)[-1]}:{last.lineno} in {last.name})"
     return f"{type(exc).__name__}: {text}{where}" if text else f"{type(exc).__name__}{where}"
+
+
+def check_settings(
+    plugin: Any, settings: Any, parsed: list[BaseModel], problems: list[str], kind: str
+) -> None:
+    """The check that a planner's or learner's ``Settings`` is a pydantic model and that
+    ``settings`` (default: ``Settings()``) validate; the parsed settings go to ``parsed``."""
+    model = getattr(plugin, "Settings", None)
+    if not (isinstance(model, type) and issubclass(model, BaseModel)):
+        problems.append(
+            "Settings is not a pydantic BaseModel subclass; declare "
+            f"`Settings = MySettings` on the {kind} class"
+        )
+        return
+    try:
+        value = (
+            settings if isinstance(settings, BaseModel) else model.model_validate(settings or {})
+        )
+    except ValidationError as err:
+        problems.append(
+            f"the {'given' if settings else 'default'} settings do not validate against "
+            f"{model.__name__}: {err.errors()[0]['msg']}; give every field a default"
+        )
+        return
+    parsed.append(value)
