@@ -290,6 +290,36 @@ def discounts(gamma: float, k: np.ndarray) -> np.ndarray:
     return np.power(float(gamma), np.asarray(k, dtype=np.float64))
 
 
+def flatten_outcomes(
+    states: Sequence[int],
+    applicable: Sequence[Sequence[int]],
+    outcomes: Callable[[int, int], Sequence[Outcome]],
+    gamma: float,
+) -> OutcomeArrays:
+    """The :class:`OutcomeArrays` of ``states``: per applicable action, in order, its
+    ``outcomes(state, action)``.  The one way a model that keeps :class:`Outcome` tuples
+    hands its rows over (R-MAX's and E3's)."""
+    pair_start, outcome_start = [0], [0]
+    acts: list[int] = []
+    flat: list[Outcome] = []
+    for s in states:
+        for a in applicable[s]:  # no actions where the state ends the subtask
+            flat.extend(outcomes(s, a))
+            acts.append(a)
+            outcome_start.append(len(flat))
+        pair_start.append(len(acts))
+    table = np.array(flat, dtype=np.float64).reshape(-1, 4)
+    return OutcomeArrays(
+        np.array(pair_start, dtype=np.int64),
+        np.array(acts, dtype=np.int64),
+        np.array(outcome_start, dtype=np.int64),
+        table[:, 1].astype(np.int64),
+        table[:, 0],
+        table[:, 2],
+        discounts(gamma, table[:, 3]),
+    )
+
+
 @runtime_checkable
 class HasOutcomeArrays(Protocol):
     """An optional capability of a :class:`LearnedModel`: its rows as arrays.

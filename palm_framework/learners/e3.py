@@ -47,7 +47,7 @@ from palm_framework.protocols import (
     Outcome,
     OutcomeArrays,
     PseudoRewards,
-    discounts,
+    flatten_outcomes,
 )
 
 #: The counts format this learner exports and loads (see palm_framework.learners.counts).
@@ -177,27 +177,7 @@ class E3Model:
     def outcome_arrays(self, states: Sequence[int]) -> OutcomeArrays:
         """The shown outcomes of ``states`` in one go
         (:class:`~palm_framework.protocols.HasOutcomeArrays`)."""
-        applicable = self._learner.space.applicable
-        outcomes = self.outcomes
-        pair_start, outcome_start = [0], [0]
-        acts: list[int] = []
-        flat: list[Outcome] = []
-        for s in states:
-            for a in applicable[s]:  # no actions where the state ends the subtask
-                flat.extend(outcomes(s, a))
-                acts.append(a)
-                outcome_start.append(len(flat))
-            pair_start.append(len(acts))
-        table = np.array(flat, dtype=np.float64).reshape(-1, 4)
-        return OutcomeArrays(
-            np.array(pair_start, dtype=np.int64),
-            np.array(acts, dtype=np.int64),
-            np.array(outcome_start, dtype=np.int64),
-            table[:, 1].astype(np.int64),
-            table[:, 0],
-            table[:, 2],
-            discounts(self.gamma, table[:, 3]),
-        )
+        return flatten_outcomes(states, self._learner.space.applicable, self.outcomes, self.gamma)
 
     def reward_bounds(self) -> tuple[float, float]:
         """Bounds over the pseudo-rewards the subtask can give (its failure's only if it has

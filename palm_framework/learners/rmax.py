@@ -22,7 +22,6 @@ import math
 from collections.abc import Callable, Mapping, Sequence
 from typing import Any, Literal
 
-import numpy as np
 from pydantic import BaseModel, Field
 
 from palm_framework.abstract_space import AbstractSpace
@@ -34,7 +33,7 @@ from palm_framework.protocols import (
     Outcome,
     OutcomeArrays,
     PseudoRewards,
-    discounts,
+    flatten_outcomes,
 )
 
 #: The counts format this learner exports and loads (see palm_framework.learners.counts).
@@ -142,25 +141,9 @@ class RMaxModel:
     def outcome_arrays(self, states: Sequence[int]) -> OutcomeArrays:
         """The rows of ``states`` in one go (:class:`~palm_framework.protocols.HasOutcomeArrays`):
         per applicable action its frozen outcomes, or the imagined step of an unknown pair."""
-        applicable, known, unknown = self.space.applicable, self._known, self._unknown
-        pair_start, outcome_start = [0], [0]
-        acts: list[int] = []
-        flat: list[Outcome] = []
-        for s in states:
-            for a in applicable[s]:  # no actions where the state ends the subtask
-                flat.extend(known.get((s, a), unknown))
-                acts.append(a)
-                outcome_start.append(len(flat))
-            pair_start.append(len(acts))
-        table = np.array(flat, dtype=np.float64).reshape(-1, 4)
-        return OutcomeArrays(
-            np.array(pair_start, dtype=np.int64),
-            np.array(acts, dtype=np.int64),
-            np.array(outcome_start, dtype=np.int64),
-            table[:, 1].astype(np.int64),
-            table[:, 0],
-            table[:, 2],
-            discounts(self.gamma, table[:, 3]),
+        known, unknown = self._known, self._unknown
+        return flatten_outcomes(
+            states, self.space.applicable, lambda s, a: known.get((s, a), unknown), self.gamma
         )
 
     def reward_bounds(self) -> tuple[float, float]:
