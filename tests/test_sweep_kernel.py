@@ -306,3 +306,27 @@ def test_a_patched_store_holds_what_a_cold_read_holds() -> None:
     np.testing.assert_array_equal(a_actions, b_actions)
     for x, y in zip(_fields(a), _fields(b), strict=True):
         np.testing.assert_array_equal(x, y)
+
+
+def test_a_bulk_read_that_meets_new_states_layer_by_layer() -> None:
+    # A first read big enough to go to the arrays (over BULK_OUTCOMES outcomes) switches the
+    # search to layers over the arrays; reading the next layer's rows then names states the
+    # store has never seen, whose new slots grow the store's per-slot flags.  That growth
+    # raised BufferError while the layer loop held a numpy view of those flags.
+    width = 3000
+    table: dict[int, list[list[Outcome]]] = {
+        0: [[Outcome(1.0, 1 + i, 0.0, 1)] for i in range(width)]
+    }
+    for i in range(width):  # each of the 3000 leads on to a state of its own, then ends
+        table[1 + i] = [[Outcome(1.0, 1 + width + i, 0.0, 1)]]
+        table[1 + width + i] = [[Outcome(1.0, IMAGINED, 1.0, 1)]]
+    flat = FlatModel()
+
+    def refresh(slots: list[int]) -> None:
+        states = [flat.ids[x] for x in slots]
+        acts = [list(range(len(table[s]))) for s in states]
+        flat.install(slots, arrays_from_outcomes(acts, [table[s] for s in states], 0.9))
+
+    order = flat.reachable([flat.slot(0)], refresh)
+    assert sorted(flat.ids[x] for x in order) == list(range(1 + 2 * width))
+    assert flat.ids[order[0]] == 0

@@ -471,6 +471,7 @@ class FlatModel:
         while len(frontier):
             fresh = np.frombuffer(self.fresh, dtype=np.uint8)
             stale = frontier[fresh[frontier] == 0]
+            del fresh  # a view of the flags, which reading rows may grow (new slots)
             if len(stale):
                 refresh(stale.tolist())
             self._sync()
