@@ -8,6 +8,7 @@ growing arrays and a plan can be cached per model version.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any, ClassVar, NamedTuple, Protocol, runtime_checkable
@@ -348,6 +349,31 @@ class HasChangeLog(Protocol):
     def change_mark(self) -> Any: ...
 
     def changed_since(self, mark: Any) -> Sequence[int] | None: ...
+
+
+@runtime_checkable
+class BoundsValues(Protocol):
+    """An optional capability of a :class:`LearnedModel`: a bound on every value planned on it.
+
+    ``value_bound()`` is an ``H >= 0`` such that every pair the model has had (since it was
+    made) satisfies ``r + H * sum(P gamma**k over real successors) <= H``, ``r`` the pair's
+    expected reward: then Bellman sweeps from values at most ``H`` never exceed it, whatever
+    the model becomes.  A value-iteration planner uses it to see, without solving, that an
+    action leading surely to the imagined state (R-MAX's unknown pairs, worth their reward)
+    beats every other one (docs/performance.md).  It never decreases.  R-MAX's model has it.
+    """
+
+    def value_bound(self) -> float: ...
+
+
+def pair_value_bound(outcomes: Sequence[Outcome], gamma: float) -> float:
+    """The least ``H >= 0`` with ``r + H * sum(P gamma**k over real successors) <= H`` for
+    one pair's outcomes (``inf`` where none exists): what :class:`BoundsValues` maxes over."""
+    reward = sum(o.probability * o.reward for o in outcomes)
+    if reward <= 0.0:
+        return 0.0
+    weight = sum(o.probability * gamma**o.k for o in outcomes if o.next_state != IMAGINED)
+    return reward / (1.0 - weight) if weight < 1.0 else math.inf
 
 
 @dataclass(frozen=True)

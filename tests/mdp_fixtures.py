@@ -6,7 +6,10 @@ from collections.abc import Iterable, Sequence
 
 import numpy as np
 
-from palm_framework.protocols import IMAGINED, Outcome
+from palm_framework.abstract_space import AbstractSpace, Ending
+from palm_framework.learners.e3 import E3, E3Settings
+from palm_framework.learners.rmax import RMax, RMaxSettings
+from palm_framework.protocols import IMAGINED, LearnerContext, Outcome, PseudoRewards
 
 Table = dict[int, dict[int, Sequence[Outcome]]]
 
@@ -148,3 +151,41 @@ def exact_solution(
         if stable:
             return {s: float(v[pos[s]]) for s in states}, q
     raise AssertionError("policy iteration did not converge")
+
+
+def grid_learning(  # type: ignore[no-untyped-def]
+    seed: int,
+    width: int,
+    steps: int,
+    m: int,
+    refresh: str,
+    kind: str = "rmax",
+    step_reward: float = -1.0,
+):
+    """A random walk on a slippery grid fed to R-MAX (or E3); yields (model, state) after
+    each transition.  Transitions last 1 or 2 steps; the far corner is the goal (10)."""
+    rng = np.random.default_rng(seed)
+    space = AbstractSpace()
+    moves = [(1, 0), (-1, 0), (0, 1), (0, -1)]
+    acts = [space.action_id(mv) for mv in moves]
+    goal = (width - 1, width - 1)
+
+    def observe(cell: tuple[int, int]) -> int:
+        return space.observe(cell, Ending.GOAL if cell == goal else Ending.RUNNING, acts)
+
+    context = LearnerContext(space, 0.95, PseudoRewards(goal=10.0, step=step_reward), rng)
+    learner: RMax | E3 = (
+        RMax(RMaxSettings(m=m, refresh=refresh), context)  # type: ignore[arg-type]
+        if kind == "rmax"
+        else E3(E3Settings(m=m), context)
+    )
+    cell = (0, 0)
+    s = observe(cell)
+    for _ in range(steps):
+        a = int(rng.integers(4))
+        dx, dy = moves[a] if rng.random() < 0.8 else moves[int(rng.integers(4))]
+        nxt = (min(max(cell[0] + dx, 0), width - 1), min(max(cell[1] + dy, 0), width - 1))
+        s2 = observe(nxt)
+        learner.update(s, a, s2, 10.0 if nxt == goal else step_reward, int(rng.integers(1, 3)))
+        cell, s = ((0, 0), observe((0, 0))) if nxt == goal else (nxt, s2)
+        yield learner.model, s

@@ -15,11 +15,8 @@ from collections.abc import Sequence
 
 import numpy as np
 import pytest
-from mdp_fixtures import TableModel, exact_solution, random_smdp, reachable
+from mdp_fixtures import TableModel, exact_solution, grid_learning, random_smdp, reachable
 
-from palm_framework.abstract_space import AbstractSpace, Ending
-from palm_framework.learners.e3 import E3, E3Settings
-from palm_framework.learners.rmax import RMax, RMaxSettings
 from palm_framework.planners import kernel
 from palm_framework.planners.flat_model import FlatModel, arrays_from_outcomes
 from palm_framework.planners.kernel import SweepMatrix, sweep, sweep_small
@@ -29,9 +26,7 @@ from palm_framework.protocols import (
     HasChangeLog,
     HasOutcomeArrays,
     LearnedModel,
-    LearnerContext,
     Outcome,
-    PseudoRewards,
 )
 
 
@@ -216,35 +211,6 @@ class _Plain:
         return self._inner.reward_bounds()
 
 
-def _grid_learning(seed: int, width: int, steps: int, m: int, refresh: str, kind: str = "rmax"):  # type: ignore[no-untyped-def]
-    """A random walk on a slippery grid fed to R-MAX; yields after each transition."""
-    rng = np.random.default_rng(seed)
-    space = AbstractSpace()
-    moves = [(1, 0), (-1, 0), (0, 1), (0, -1)]
-    acts = [space.action_id(mv) for mv in moves]
-    goal = (width - 1, width - 1)
-
-    def observe(cell: tuple[int, int]) -> int:
-        return space.observe(cell, Ending.GOAL if cell == goal else Ending.RUNNING, acts)
-
-    context = LearnerContext(space, 0.95, PseudoRewards(goal=10.0, step=-1.0), rng)
-    learner: RMax | E3 = (
-        RMax(RMaxSettings(m=m, refresh=refresh), context)  # type: ignore[arg-type]
-        if kind == "rmax"
-        else E3(E3Settings(m=m), context)
-    )
-    cell = (0, 0)
-    s = observe(cell)
-    for _ in range(steps):
-        a = int(rng.integers(4))
-        dx, dy = moves[a] if rng.random() < 0.8 else moves[int(rng.integers(4))]
-        nxt = (min(max(cell[0] + dx, 0), width - 1), min(max(cell[1] + dy, 0), width - 1))
-        s2 = observe(nxt)
-        learner.update(s, a, s2, 10.0 if nxt == goal else -1.0, int(rng.integers(1, 3)))
-        cell, s = ((0, 0), observe((0, 0))) if nxt == goal else (nxt, s2)
-        yield learner.model, s
-
-
 @pytest.mark.parametrize(
     ("seed", "width", "refresh", "kind"),
     [
@@ -263,7 +229,7 @@ def test_patched_rows_plan_exactly_as_rows_read_afresh(
     fresh = ValueIteration(settings, np.random.default_rng(seed))
     plain = None
     checked = 0
-    for model, s in _grid_learning(seed, width, 1500, 2, refresh, kind):
+    for model, s in grid_learning(seed, width, 1500, 2, refresh, kind):
         assert isinstance(model, HasOutcomeArrays) and isinstance(model, HasChangeLog)
         if plain is None:
             plain = _Plain(model)
@@ -287,7 +253,7 @@ def test_a_patched_store_holds_what_a_cold_read_holds() -> None:
     # Planned on after every transition, the kept rows are patched thousands of times (and
     # compacted); they still give the system a fresh store reads from the model at once.
     vi = ValueIteration(ValueIterationSettings(), np.random.default_rng(0))
-    for model, s in _grid_learning(3, 7, 3000, 1, "always"):
+    for model, s in grid_learning(3, 7, 3000, 1, "always"):
         vi.plan(model, s)
     entry = vi._models.get(model)
     assert entry is not None

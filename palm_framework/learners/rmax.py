@@ -34,6 +34,7 @@ from palm_framework.protocols import (
     OutcomeArrays,
     PseudoRewards,
     flatten_outcomes,
+    pair_value_bound,
 )
 
 #: The counts format this learner exports and loads (see palm_framework.learners.counts).
@@ -77,6 +78,7 @@ class RMaxModel:
         "_max_seen",
         "_min_seen",
         "_unknown",
+        "_value_bound",
         "failure_possible",
         "gamma",
         "rewards",
@@ -106,6 +108,8 @@ class RMaxModel:
         self._log_epoch = 0  # how many times the log was started afresh
         self._min_seen = math.inf
         self._max_seen = -math.inf
+        #: see value_bound: the unknown pairs' imagined step, and every known tuple since
+        self._value_bound = max(0.0, vmax)
 
     @property
     def version(self) -> int:
@@ -155,6 +159,12 @@ class RMaxModel:
         high = max(self.vmax, r.goal, self._max_seen)
         return low, high
 
+    def value_bound(self) -> float:
+        """An upper bound on every value planned on this model, now or before
+        (:class:`~palm_framework.protocols.BoundsValues`): ``vmax`` and every outcome tuple
+        the model has had, each through :func:`~palm_framework.protocols.pair_value_bound`."""
+        return self._value_bound
+
     def _set_known(self, pair: Pair, tally: Tally) -> None:
         """Make ``pair``'s empirical distribution its outcome tuple (a new version if it moved)."""
         total = sum(c for c, _ in tally.values())
@@ -166,6 +176,7 @@ class RMaxModel:
         for o in outs:
             self._min_seen = min(self._min_seen, o.reward)
             self._max_seen = max(self._max_seen, o.reward)
+        self._value_bound = max(self._value_bound, pair_value_bound(outs, self.gamma))
         self._known[pair] = outs
         self._changed.append(pair[0])
         if len(self._changed) >= CHANGE_LOG_LIMIT:

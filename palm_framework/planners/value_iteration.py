@@ -18,6 +18,7 @@ every reachable state from the same warm start, which is what this planner did b
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any, cast
@@ -29,7 +30,13 @@ from palm_framework.hookspecs import hookimpl
 from palm_framework.planners.flat_model import FlatModel, PyRow, arrays_from_outcomes
 from palm_framework.planners.kernel import q_small, sweep, sweep_small
 from palm_framework.planners.model_cache import ModelCache
-from palm_framework.protocols import IMAGINED, HasChangeLog, HasOutcomeArrays, LearnedModel
+from palm_framework.protocols import (
+    IMAGINED,
+    BoundsValues,
+    HasChangeLog,
+    HasOutcomeArrays,
+    LearnedModel,
+)
 from palm_framework.util.ties import TIE_TOLERANCE
 
 #: Systems of at most this many reachable states are swept in plain Python (see
@@ -45,6 +52,14 @@ class ValueIterationSettings(BaseModel, extra="forbid"):
     )
     max_sweeps: int = Field(
         1000, ge=1, description="Stop after this many sweeps even if not converged."
+    )
+    skip_dominated: bool = Field(
+        False,
+        description=(
+            "Where an action surely leading to the imagined state (an R-MAX unknown pair) "
+            "provably beats every other one by the model's value bound, take it without "
+            "solving (the same choices, tie draws at other moments; docs/performance.md)."
+        ),
     )
 
 
@@ -70,6 +85,7 @@ class _Entry:
     __slots__ = (
         "actions",
         "arrays",
+        "bounded",
         "bounds",
         "fixed",
         "flat",
@@ -78,6 +94,8 @@ class _Entry:
         "last",
         "logged",
         "mark",
+        "optimistic",
+        "optimistic_version",
         "policy",
         "preferred",
         "qs",
@@ -85,6 +103,9 @@ class _Entry:
         "states",
         "values",
         "version",
+        "winner_bound",
+        "winner_mark",
+        "winners",
     )
 
     def __init__(self) -> None:
@@ -105,10 +126,20 @@ class _Entry:
         #: the model's declared capabilities, probed once (None: not yet)
         self.logged: bool | None = None
         self.arrays = False
+        #: whether the model has a value bound (``BoundsValues``) and skip_dominated is on
+        self.bounded: bool | None = None
         #: state id -> the action last chosen there, under any version (see ``choices``)
         self.last: dict[int, int] = {}
         #: state id -> the action to take among tied ones instead of drawing (see ``prefer``)
         self.preferred: dict[int, int] = {}
+        #: state id -> the action ``_dominated`` chose there under ``optimistic_version``
+        self.optimistic: dict[int, int] = {}
+        self.optimistic_version: int | None = None
+        #: state id -> its ``_imagined_winners`` under ``winner_bound``, kept until the
+        #: state changes (the model's change log since ``winner_mark``)
+        self.winners: dict[int, tuple[int, ...] | None] = {}
+        self.winner_bound = math.nan
+        self.winner_mark: Any = None
 
 
 @dataclass(slots=True)
@@ -141,6 +172,8 @@ class ValueIteration:
         self.last_report: PlanReport | None = None
         self.plans_computed = 0
         self.plans_reused = 0
+        #: decisions taken by ``_dominated`` without a plan
+        self.plans_skipped = 0
         #: extend a plan whose values are a fixed point instead of re-sweeping it (see
         #: ``_extend``; off only to check that it changes nothing)
         self.extend = True
@@ -165,6 +198,12 @@ class ValueIteration:
         self._check_root(model, state)
         entry = self._models.entry(model)
         version = model.version
+        if entry.bounded is None:
+            entry.bounded = self.settings.skip_dominated and isinstance(model, BoundsValues)
+        if entry.bounded:
+            found = self._dominated(cast(BoundsValues, model), entry, state)
+            if found is not None:
+                return found
         if entry.version != version:
             alone = _imagined_only(model, state)
             if alone is not None:  # every action unknown: no sweep (docs/performance.md)
@@ -193,6 +232,59 @@ class ValueIteration:
         self.plans_computed += 1
         self.last_report = r
         return self._choice(entry, entry.index[state])
+
+    def _dominated(self, model: BoundsValues, entry: _Entry, state: int) -> int | None:
+        """The action at ``state`` when an action leading surely to ``IMAGINED`` beats every
+        other whatever the values, drawn once per state and model version (None: solve).
+
+        The ``skip_dominated`` setting.  A solve would tie exactly the actions
+        :func:`_imagined_winners` names and draw among them, as this does, but at other
+        moments (a solve's plan is drawn afresh at every replan), so the episodes differ
+        from a solve's in their tie draws, not in what is drawn among."""
+        learned = cast(LearnedModel, model)
+        version = learned.version
+        if entry.optimistic_version != version:
+            entry.optimistic = {}
+            entry.optimistic_version = version
+            self._forget_winners(learned, entry)
+        else:
+            found = entry.optimistic.get(state)
+            if found is not None:
+                self.plans_reused += 1
+                return found
+        winners = entry.winners
+        tied = winners.get(state, _UNSEEN)
+        if tied is _UNSEEN:
+            tied = winners[state] = _imagined_winners(learned, state, entry.winner_bound)
+        if tied is None:
+            return None
+        if len(tied) == 1:
+            action = tied[0]
+        else:
+            hint = entry.preferred.get(state)
+            action = hint if hint in tied else tied[int(self.rng.random() * len(tied))]
+        entry.optimistic[state] = entry.last[state] = action
+        self.plans_skipped += 1
+        self.last_report = PlanReport(1, 0, 0.0, True, cached=False)
+        return action
+
+    @staticmethod
+    def _forget_winners(model: LearnedModel, entry: _Entry) -> None:
+        """Drop the kept :func:`_imagined_winners` of the states the model changed (all of
+        them without a change log, or when the value bound moved)."""
+        bound = cast(BoundsValues, model).value_bound()
+        log = model if isinstance(model, HasChangeLog) else None
+        changed = None
+        if log is not None and entry.winner_mark is not None:
+            changed = log.changed_since(entry.winner_mark)
+        if changed is None or bound != entry.winner_bound:
+            entry.winners = {}
+        else:
+            pop = entry.winners.pop
+            for x in changed:
+                pop(x, None)
+        entry.winner_bound = bound
+        entry.winner_mark = None if log is None else log.change_mark()
 
     def _plan_alone(
         self, model: LearnedModel, entry: _Entry, state: int, rewards: list[float]
@@ -537,6 +629,41 @@ def _imagined_only(model: LearnedModel, state: int) -> list[float] | None:
             last, reward = outs, float(r)
         rewards.append(reward)
     return rewards
+
+
+#: ``_Entry.winners`` has no answer for this state yet
+_UNSEEN: Any = object()
+
+
+def _imagined_winners(model: LearnedModel, state: int, bound: float) -> tuple[int, ...] | None:
+    """The actions of ``state`` a solve would tie as best whatever the values, if those are
+    actions that surely lead to ``IMAGINED`` (R-MAX's unknown pairs), else None.
+
+    Such an action's Q is its reward (nothing follows the imagined state); any other's is at
+    most ``r + bound * sum(P gamma**k)`` over its real successors, where ``bound`` (the
+    model's :class:`~palm_framework.protocols.BoundsValues`) caps every value a sweep can
+    give.  Where every such cap is below the best imagined reward by more than the tie
+    tolerance (and a margin for rounding), the best are the imagined actions within
+    ``TIE_TOLERANCE`` of that reward, in action order, as ``_choice`` would tie them."""
+    gamma = model.gamma
+    imagined: list[tuple[int, float]] = []
+    others = -math.inf  # the largest cap of an action that may reach a real state
+    outcomes = model.outcomes
+    for action in model.actions(state):
+        outs = outcomes(state, action)
+        if len(outs) == 1 and outs[0][1] == IMAGINED and outs[0][0] == 1.0:
+            imagined.append((action, 0.0 + outs[0][2]))  # the kernel's q: W v (0) + r
+            continue
+        cap = 0.0
+        for p, nxt, r, k in outs:
+            cap += p * r if nxt == IMAGINED else p * (r + gamma**k * bound)
+        others = max(others, cap)
+    if not imagined:
+        return None
+    best = max(q for _, q in imagined)
+    if others >= best - TIE_TOLERANCE - 1e-9 * max(1.0, abs(bound)):
+        return None
+    return tuple(a for a, q in imagined if q >= best - TIE_TOLERANCE)
 
 
 def solve(
