@@ -8,6 +8,7 @@ growing arrays and a plan can be cached per model version.
 
 from __future__ import annotations
 
+import functools
 import math
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
@@ -289,6 +290,13 @@ class OutcomeArrays(NamedTuple):
 def discounts(gamma: float, k: np.ndarray) -> np.ndarray:
     """``gamma**k`` per outcome, the one way every model and planner computes it."""
     return np.power(float(gamma), np.asarray(k, dtype=np.float64))
+
+
+@functools.lru_cache(maxsize=4096)
+def discount(gamma: float, k: int) -> float:
+    """``gamma**k`` for one outcome, as :func:`discounts` gives it (the same bits), for code
+    that reads a few outcomes without arrays."""
+    return float(discounts(gamma, np.array([k], dtype=np.float64))[0])
 
 
 def flatten_outcomes(

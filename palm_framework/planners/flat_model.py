@@ -25,7 +25,7 @@ from collections.abc import Callable, Container, Sequence
 import numpy as np
 
 from palm_framework.planners.kernel import SweepMatrix, ranges
-from palm_framework.protocols import IMAGINED, OutcomeArrays, discounts
+from palm_framework.protocols import IMAGINED, Outcome, OutcomeArrays, discount, discounts
 
 #: A state's row in Python: per pair ``(action, reward, ((next slot, weight), ...))``.
 PyRow = tuple[tuple[int, float, tuple[tuple[int, float], ...]], ...]
@@ -214,6 +214,39 @@ class FlatModel:
                         )
                 pairs.append((action[j], r, tuple(entries)))
             rows[at] = tuple(pairs)
+            succ[at] = tuple(nexts)
+            fresh[at] = 1
+            unsynced[at] = None
+
+    def install_outcomes(
+        self,
+        slots: Sequence[int],
+        rows: Sequence[Sequence[tuple[int, Sequence[Outcome]]]],
+        gamma: float,
+    ) -> None:
+        """:meth:`install` from ``Outcome`` tuples (per slot, its pairs ``(action,
+        outcomes)``), without arrays: for a few rows, where building arrays costs more than
+        the rows.  The same arithmetic in the same order, so the same rows."""
+        slot, store, succ, fresh = self.slot, self.rows, self.succ, self.fresh
+        unsynced = self._unsynced
+        for at, row in zip(slots, rows, strict=True):
+            pairs = []
+            nexts: dict[int, None] = {}
+            for a, outs in row:
+                r = 0.0  # sum(P r) in outcome order from 0, as install adds it
+                entries = []
+                for p, y, reward, k in outs:
+                    r += p * reward
+                    if y >= 0:
+                        y = slot(y)
+                        entries.append((y, p * discount(gamma, k)))
+                        nexts[y] = None
+                    elif y != IMAGINED:
+                        raise ValueError(
+                            f"an outcome names next state {y}; ids are >= 0 or IMAGINED"
+                        )
+                pairs.append((a, r, tuple(entries)))
+            store[at] = tuple(pairs)
             succ[at] = tuple(nexts)
             fresh[at] = 1
             unsynced[at] = None

@@ -21,7 +21,7 @@ from __future__ import annotations
 import math
 from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Any, cast
+from typing import Any, NamedTuple, cast
 
 import numpy as np
 from pydantic import BaseModel, Field
@@ -42,6 +42,9 @@ from palm_framework.util.ties import TIE_TOLERANCE
 #: Systems of at most this many reachable states are swept in plain Python (see
 #: :func:`~palm_framework.planners.kernel.sweep_small`); larger ones by the array kernel.
 SMALL_SYSTEM = 24
+#: At most this many rows read at once are read through ``outcomes``, not as arrays (the
+#: same rows: :meth:`~palm_framework.planners.flat_model.FlatModel.install_outcomes`).
+SMALL_READ = 8
 
 
 class ValueIterationSettings(BaseModel, extra="forbid"):
@@ -63,9 +66,9 @@ class ValueIterationSettings(BaseModel, extra="forbid"):
     )
 
 
-@dataclass(frozen=True, slots=True)
-class PlanReport:
-    """What the last ``plan``/``solve`` did, for diagnostics and tests."""
+class PlanReport(NamedTuple):
+    """What the last ``plan``/``solve`` did, for diagnostics and tests (a named tuple: one
+    is made at every replan, and a tuple is the cheapest to make)."""
 
     states: int
     sweeps: int
@@ -538,9 +541,18 @@ class ValueIteration:
         ids = flat.ids
         if entry.arrays:
             hands = cast(HasOutcomeArrays, model)  # entry.arrays: probed once per model
+            gamma_of = float(model.gamma)
+            actions_at, outcomes_at = model.actions, model.outcomes
 
             def read_arrays(slots: list[int]) -> None:
-                flat.install(slots, hands.outcome_arrays([ids[i] for i in slots]))
+                if len(slots) > SMALL_READ:
+                    flat.install(slots, hands.outcome_arrays([ids[i] for i in slots]))
+                    return
+                rows = []  # a few rows: numpy would cost more than they do
+                for i in slots:
+                    s = ids[i]
+                    rows.append([(a, outcomes_at(s, a)) for a in actions_at(s)])
+                flat.install_outcomes(slots, rows, gamma_of)
 
             return read_arrays
         gamma = float(model.gamma)
