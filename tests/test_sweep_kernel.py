@@ -296,3 +296,23 @@ def test_a_bulk_read_that_meets_new_states_layer_by_layer() -> None:
     order = flat.reachable([flat.slot(0)], refresh)
     assert sorted(flat.ids[x] for x in order) == list(range(1 + 2 * width))
     assert flat.ids[order[0]] == 0
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_rows_read_through_outcomes_are_the_rows_read_as_arrays(seed: int) -> None:
+    # install_outcomes (a few rows, no numpy) must give the bits install gives from arrays
+    model = random_smdp(seed, n_states=10, n_actions=3, max_k=4)
+    states = sorted(reachable(model, 0))
+    acts = [model.actions(s) if not model.is_terminal(s) else () for s in states]
+    outs = [[model.outcomes(s, a) for a in a_s] for s, a_s in zip(states, acts, strict=True)]
+    by_arrays, by_outcomes = FlatModel(), FlatModel()
+    slots_a = by_arrays.slots(np.asarray(states)).tolist()
+    slots_o = by_outcomes.slots(np.asarray(states)).tolist()
+    by_arrays.install(slots_a, arrays_from_outcomes(acts, outs, model.gamma))
+    rows = [list(zip(a_s, o_s, strict=True)) for a_s, o_s in zip(acts, outs, strict=True)]
+    by_outcomes.install_outcomes(slots_o, rows, model.gamma)
+    assert by_arrays.rows == by_outcomes.rows and by_arrays.succ == by_outcomes.succ
+    a, *_ = by_arrays.system(slots_a)
+    b, *_ = by_outcomes.system(slots_o)
+    for x, y in zip(_fields(a), _fields(b), strict=True):
+        np.testing.assert_array_equal(x, y)
