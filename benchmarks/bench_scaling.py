@@ -20,6 +20,7 @@ after the rows: 10,000 random primitive steps of classic Taxi (the environment a
     python benchmarks/bench_scaling.py --budget 60      # at most 60 s per row
     python benchmarks/bench_scaling.py --markdown       # the table as docs/performance.md has it
     python benchmarks/bench_scaling.py --check          # also exit 1 if a target is missed
+    python benchmarks/bench_scaling.py --skip-dominated # value iteration's skip_dominated on
 
 Targets (issue 14): Taxi with 4 and 5 passengers settled under 1 ms per episode; Cleanup
 11 x 11 (one block) under 100 ms per early episode (median of the first 10) and its 300
@@ -93,15 +94,23 @@ def peak_mb() -> float:
     return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
 
 
-def run_row(path: Path, trial: int, episodes: int | None, budget: float) -> dict[str, Any]:
+def run_row(
+    path: Path, trial: int, episodes: int | None, budget: float, skip_dominated: bool = False
+) -> dict[str, Any]:
     """One trial of the experiment at ``path`` in this process: the row's figures."""
+    import tempfile
+
+    from bench_step_floor import experiment_file
+
     from palm_framework.analysis.optimal import reachable_states
     from palm_framework.experiments.config import load_experiment
     from palm_framework.experiments.runner import make_agent, trial_task
     from palm_framework.plugins import default_registry
 
     registry = default_registry()
-    experiment = load_experiment(str(path), registry)
+    with tempfile.TemporaryDirectory() as folder:
+        chosen = experiment_file(path, skip_dominated, Path(folder))
+        experiment = load_experiment(str(chosen), registry)
     task = trial_task(experiment, trial)
     agent, env_rng = make_agent(experiment, experiment.agents[0], task, trial, registry)
     wanted = episodes or experiment.spec.episodes
@@ -231,6 +240,11 @@ def main() -> int:
     parser.add_argument("--trial", type=int, default=0, help="which trial's task (default 0)")
     parser.add_argument("--markdown", action="store_true", help="print the Markdown table only")
     parser.add_argument("--check", action="store_true", help="exit 1 if a target is missed")
+    parser.add_argument(
+        "--skip-dominated",
+        action="store_true",
+        help="run the rows with value iteration's skip_dominated setting on",
+    )
     parser.add_argument("--child", default=None, help=argparse.SUPPRESS)
     args = parser.parse_args()
 
@@ -241,11 +255,14 @@ def main() -> int:
         print(json.dumps({"peak_mb": peak_mb()}))
         return 0
     if args.child is not None:
-        print(json.dumps(run_row(Path(args.child), args.trial, args.episodes, args.budget)))
+        row = run_row(Path(args.child), args.trial, args.episodes, args.budget, args.skip_dominated)
+        print(json.dumps(row))
         return 0
 
     names = [n for n in ROWS if args.rows in n]
     extra = ["--budget", str(args.budget), "--trial", str(args.trial)]
+    if args.skip_dominated:
+        extra.append("--skip-dominated")
     if args.episodes is not None:
         extra += ["--episodes", str(args.episodes)]
     before = baseline_seconds()
@@ -261,7 +278,8 @@ def main() -> int:
         f"baseline: {BASELINE_STEPS:,} random classic Taxi steps take {base_ms:.1f} ms (best of "
         f"5, before and after); imports only: {imports:.0f} MB peak"
     )
-    print(f"trial {args.trial}, at most {args.budget:g} s per row:")
+    setting = ", skip_dominated on" if args.skip_dominated else ""
+    print(f"trial {args.trial}, at most {args.budget:g} s per row{setting}:")
     print(table(rows))
     results = targets({r["row"]: r for r in rows})
     for text, ok in results:
