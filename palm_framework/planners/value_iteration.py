@@ -126,11 +126,11 @@ class _Entry:
         self.fixed = False
         self.flat = FlatModel()  # the model's rows, kept between versions
         self.values: list[float] = []  # warm start: last value of each slot of ``flat``
-        #: the model's declared capabilities, probed once (None: not yet)
+        #: the model's declared capabilities, probed once (``_probe``; None: not yet)
         self.logged: bool | None = None
         self.arrays = False
-        #: whether the model has a value bound (``BoundsValues``) and skip_dominated is on
-        self.bounded: bool | None = None
+        #: whether the model has a value bound (``BoundsValues``)
+        self.bounded = False
         #: state id -> the action last chosen there, under any version (see ``choices``)
         self.last: dict[int, int] = {}
         #: state id -> the action to take among tied ones instead of drawing (see ``prefer``)
@@ -201,9 +201,9 @@ class ValueIteration:
         self._check_root(model, state)
         entry = self._models.entry(model)
         version = model.version
-        if entry.bounded is None:
-            entry.bounded = self.settings.skip_dominated and isinstance(model, BoundsValues)
-        if entry.bounded:
+        if entry.logged is None:
+            self._probe(model, entry)
+        if entry.bounded and self.settings.skip_dominated:
             found = self._dominated(cast(BoundsValues, model), entry, state)
             if found is not None:
                 return found
@@ -276,7 +276,7 @@ class ValueIteration:
         """Drop the kept :func:`_imagined_winners` of the states the model changed (all of
         them without a change log, or when the value bound moved)."""
         bound = cast(BoundsValues, model).value_bound()
-        log = model if isinstance(model, HasChangeLog) else None
+        log = cast(HasChangeLog, model) if entry.logged else None
         changed = None
         if log is not None and entry.winner_mark is not None:
             changed = log.changed_since(entry.winner_mark)
@@ -520,11 +520,18 @@ class ValueIteration:
             raise ValueError(f"state {state} has no applicable actions: cannot plan there")
 
     @staticmethod
+    def _probe(model: LearnedModel, entry: _Entry) -> None:
+        """Ask the model once which optional capabilities it has (``isinstance`` on a runtime
+        protocol costs tens of microseconds: too much for every decision)."""
+        entry.logged = isinstance(model, HasChangeLog)
+        entry.arrays = isinstance(model, HasOutcomeArrays)
+        entry.bounded = isinstance(model, BoundsValues)
+
+    @staticmethod
     def _catch_up(model: LearnedModel, entry: _Entry) -> None:
         """Mark the kept rows the model changed since they were read as to be read again."""
         if entry.logged is None:
-            entry.logged = isinstance(model, HasChangeLog)
-            entry.arrays = isinstance(model, HasOutcomeArrays)
+            ValueIteration._probe(model, entry)
         flat = entry.flat
         if not entry.logged:
             flat.forget_rows(None)  # no log: every row is compared again
