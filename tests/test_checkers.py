@@ -410,6 +410,45 @@ class NarrowBoundsLearner(RMax):
         )
 
 
+class _ModelSwap(RMax):
+    """R-MAX with its model replaced by an instance of ``Model`` (a broken variant)."""
+
+    Model: type[RMaxModel] = RMaxModel
+
+    def __init__(self, settings, context) -> None:
+        super().__init__(settings, context)
+        model = self._model
+        self._model = self.Model(
+            model.space, model.gamma, model.rewards, model.vmax, model.failure_possible
+        )
+
+
+class LowValueBoundModel(RMaxModel):
+    def value_bound(self) -> float:
+        return 0.5  # below the unknown pairs' vmax and the learned positive rewards
+
+
+class FallingValueBoundModel(RMaxModel):
+    def value_bound(self) -> float:
+        return 1e6 / (1 + len(self._known))  # ample, but it falls as pairs are learned
+
+
+class LowValueBoundLearner(_ModelSwap):
+    Model = LowValueBoundModel
+
+
+class FallingValueBoundLearner(_ModelSwap):
+    Model = FallingValueBoundModel
+
+
+def test_a_value_bound_below_a_pair_or_falling_is_named() -> None:
+    problems = problems_of(check_learner(LowValueBoundLearner), "a declared value_bound()")
+    assert problems and "need a value bound of at least" in problems[0], problems
+    assert "above value_bound() = 0.5" in problems[0]
+    problems = problems_of(check_learner(FallingValueBoundLearner), "a declared value_bound()")
+    assert problems and "value_bound() fell from" in problems[0], problems
+
+
 def test_a_learner_whose_version_does_not_change_with_its_model_is_named() -> None:
     report = check_learner(FrozenVersionLearner)
     problems = problems_of(report, "model.version changes exactly")

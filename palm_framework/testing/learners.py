@@ -6,7 +6,8 @@ checks: ``update`` returns whether the pair was known before (as ``is_known`` sa
 model's ``version`` changes exactly when what the model shows (actions, endings, outcomes,
 reward bounds) changes, because planners cache plans per version; every outcome is a
 probability distribution over real states or the imagined one; ``reward_bounds`` is a sane
-interval holding every reward; and two learners seeded alike learn the same model.
+interval holding every reward; a declared value bound (``BoundsValues``) caps every pair
+and never falls; and two learners seeded alike learn the same model.
 """
 
 from __future__ import annotations
@@ -19,7 +20,14 @@ import numpy as np
 from pydantic import BaseModel
 
 from palm_framework.abstract_space import AbstractSpace, Ending
-from palm_framework.protocols import IMAGINED, LearnerContext, PseudoRewards
+from palm_framework.protocols import (
+    IMAGINED,
+    BoundsValues,
+    LearnerContext,
+    Outcome,
+    PseudoRewards,
+    pair_value_bound,
+)
 from palm_framework.testing.report import CheckReport, Collector, check_settings, raised
 
 #: Transitions fed to the learner: enough that each pair is tried dozens of times.
@@ -63,6 +71,7 @@ def check_learner(
         ("version", "model.version changes exactly when the model does"),
         ("outcomes", "outcomes are distributions over real states or the imagined one"),
         ("bounds", "reward_bounds() is a sane interval holding every reward"),
+        ("value bound", "a declared value_bound() caps every pair and never falls"),
     ]
     for key, check in checks:
         out.run(check, functools.partial(_found, found.get(key, [])))
@@ -157,6 +166,7 @@ def _feed(learner: Any, seed: int, updates: int, found: dict[str, list[str]], sn
             ]
     pairs = sorted(dynamics)
     snap, version = _snapshot(model, space), model.version
+    bounds: list[float] = []  # every value_bound() seen, for a model with one
     for i in range(updates):
         if i == updates // 2:  # the space grows and an applicability changes, as in a run
             space.observe("late", Ending.RUNNING, space.applicable[0])
@@ -201,9 +211,9 @@ def _feed(learner: Any, seed: int, updates: int, found: dict[str, list[str]], sn
                 "for nothing: change version only when the model does"
             )
         if after != snap:
-            _check_model(model, space, found)
+            _check_model(model, space, found, bounds)
         snap, version = after, new_version
-    _check_model(model, space, found)
+    _check_model(model, space, found, bounds)
     snaps.append(snap)
 
 
@@ -217,7 +227,11 @@ def _space_of(learner: Any) -> AbstractSpace:
     raise AttributeError("cannot find the learner's abstract space (keep the context given)")
 
 
-def _check_model(model: Any, space: AbstractSpace, found: dict[str, list[str]]) -> None:
+def _check_model(
+    model: Any, space: AbstractSpace, found: dict[str, list[str]], bounds: list[float]
+) -> None:
+    if isinstance(model, BoundsValues):
+        _check_value_bound(model, space, found, bounds)
     try:
         low, high = (float(b) for b in model.reward_bounds())
     except Exception as exc:
@@ -250,6 +264,34 @@ def _check_model(model: Any, space: AbstractSpace, found: dict[str, list[str]]) 
                         f"{where} carries the reward {reward}, outside reward_bounds() = "
                         f"({low}, {high}); the bounds must hold every reward of the model"
                     )
+
+
+def _check_value_bound(
+    model: Any, space: AbstractSpace, found: dict[str, list[str]], bounds: list[float]
+) -> None:
+    """A declared bound caps every pair (``pair_value_bound``) and never falls: planners
+    trust it to skip solves (docs/performance.md)."""
+    problems = found.setdefault("value bound", [])
+    try:
+        bound = float(model.value_bound())
+    except Exception as exc:
+        problems.append(f"value_bound() raised {raised(exc)}")
+        return
+    if bounds and bound < bounds[-1]:
+        problems.append(
+            f"value_bound() fell from {bounds[-1]} to {bound}; it must never fall, since "
+            "values planned before still warm-start the planner"
+        )
+    bounds.append(bound)
+    for s in range(space.num_states):
+        for a in model.actions(s):
+            outs = [Outcome(*o) for o in model.outcomes(s, a)]
+            needed = pair_value_bound(outs, float(model.gamma))
+            if needed > bound + 1e-9 * max(1.0, abs(bound)):
+                problems.append(
+                    f"outcomes({s}, {a}) need a value bound of at least {needed:.9g}, above "
+                    f"value_bound() = {bound:.9g}; a planner would skip solves it must make"
+                )
 
 
 def _deterministic(
