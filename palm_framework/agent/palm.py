@@ -72,6 +72,13 @@ class Exit(Enum):
 
 _EXITS = {Ending.GOAL: Exit.GOAL, Ending.FAILURE: Exit.FAILURE}
 
+# Read at every step, so kept as module globals: on Python 3.11 an enum member read as
+# ``Ending.RUNNING`` costs some 0.17 us (EnumType's ``__getattr__`` slows every attribute
+# read of the class), a global some 0.02 us; and ``time.perf_counter`` is a lookup more.
+_RUNNING, _GOAL, _FAILURE = Ending.RUNNING, Ending.GOAL, Ending.FAILURE
+_CAPPED, _TASK_DONE = Exit.CAPPED, Exit.TASK_DONE
+_clock = time.perf_counter
+
 #: Tuples of children a model keeps the action ids of before starting afresh (a hierarchy's
 #: ``when`` conditions make a handful per subtask)
 _MAX_OFFERS = 10_000
@@ -217,18 +224,27 @@ class PalmAgent(BaseAgent):
 
     def _observe(
         self, node: GroundedSubtask, model: SubtaskModel, state: State
-    ) -> tuple[int, Ending, dict[int, ChildRef]]:
-        """The model's id of ``state``'s abstraction, its ending and the children offered by
-        action id.  The observation's list keeps (space, id, offered, ids): a state met again
-        skips ``space.observe`` when the space already holds exactly that."""
+    ) -> tuple[int, Ending, dict[int, ChildRef], bool]:
+        """The model's id of ``state``'s abstraction, its ending, the children offered by
+        action id, and whether the task is over there (asked only while running).
+
+        The observation's list keeps (space, id, offered, ids, task over): a state met
+        again skips ``space.observe`` when the space already holds exactly that, and the
+        task's terminal test (a pure function of the state, like the observation).
+        ``_run`` reads that list itself at a memoised state (its fast path); this is the
+        rest."""
         abstract, ending, children, kept = node.observe(state)
         space = model.space
-        if kept and kept[0] is space:
-            _, sid, offered, ids = kept
-            # the space already holds exactly this: observing again would change nothing
-            if space.applicable[sid] is ids and space.endings[sid] is ending:
-                return sid, ending, offered
-            return space.observe(abstract, ending, ids), ending, offered
+        if kept:
+            done = kept[4]
+            if kept[0] is space:
+                _, sid, offered, ids, _ = kept
+                # the space already holds exactly this: observing again would change nothing
+                if space.applicable[sid] is ids and space.endings[sid] is ending:
+                    return sid, ending, offered, done
+                return space.observe(abstract, ending, ids), ending, offered, done
+        else:
+            done = ending is _RUNNING and self.task.is_terminal(state)
         offers = model.offers
         found = offers.get(id(children))
         if found is None:
@@ -238,68 +254,89 @@ class PalmAgent(BaseAgent):
             found = offers[id(children)] = (children, offered, tuple(offered))
         _, offered, ids = found
         sid = space.observe(abstract, ending, ids)
-        kept[:] = (space, sid, offered, ids)
-        return sid, ending, offered
+        kept[:] = (space, sid, offered, ids, done)
+        return sid, ending, offered, done
 
     def _run(self, node: GroundedSubtask, state: State) -> tuple[State, Exit, int, bool]:
-        """Algorithm 1 for ``node`` from ``state``: returns (state, exit, k, all known)."""
+        """Algorithm 1 for ``node`` from ``state``: returns (state, exit, k, all known).
+
+        It runs once per primitive step of every subtask on the stack, so what does not
+        change within a call is read into locals first, and the observation of a state
+        the memo and the space already hold is read inline (see ``_observe``)."""
         model = self.model_for(node)
-        learner, planner, rewards = model.learner, model.planner, model.rewards
-        task, episode = self.task, self._episode
+        learner, planner, space, rewards = model.learner, model.planner, model.space, model.rewards
+        episode = self._episode
         assert episode is not None
+        cap, step, decided = episode.cap, episode.step, episode.decided
+        stack, step_rewards = self._stack, self._step_rewards
+        memo_get, applicable, endings = node.memo.get, space.applicable, space.endings
         wait = self.settings.wait_for_children
         task_reward = node.spec.reward == "task"
         total_k, all_known = 0, True
-        sid, ending, offered = self._observe(node, model, state)
+        sid, ending, offered, done = self._observe(node, model, state)
         while True:
-            if ending is not Ending.RUNNING:
+            if ending is not _RUNNING:
                 return state, _EXITS[ending], total_k, all_known
-            if task.is_terminal(state):
-                return state, Exit.TASK_DONE, total_k, all_known
-            if episode.capped:
-                return state, Exit.CAPPED, total_k, all_known
+            if done:
+                return state, _TASK_DONE, total_k, all_known
+            if episode.steps >= cap:  # episode.capped, without a property's call
+                return state, _CAPPED, total_k, all_known
             if not offered:
                 raise RunError(
                     f"subtask {node.label} has no applicable child in a state where it is "
                     f"neither done nor failed ({node.abstract(state)!r}); check its "
                     "children's 'when' conditions and its goal and failure"
                 )
-            began = time.perf_counter()
+            began = _clock()
             try:
                 aid = planner.plan(learner.model, sid)
             except Exception as err:  # a plugin's planner: say which, where
                 raise planner_fault(node, state, f"raised {type(err).__name__}: {err}") from err
-            episode.decided(began)
+            decided(began)
             ref = offered.get(aid)
             if ref is None:
                 raise planner_fault(node, state, f"chose {aid!r}, which is not offered here")
-            first_step = len(self._step_rewards)
-            if ref.action is not None:
-                state, reward, _ = episode.step(state, ref.action, self._stack)
-                self._step_rewards.append(reward)
+            first_step = len(step_rewards)
+            action = ref.action
+            if action is not None:
+                state, reward, _ = step(state, action, stack)
+                step_rewards.append(reward)
                 exit_, k, child_known = None, 1, True
             else:
                 child = ref.subtask
                 assert child is not None  # a child is a primitive action or a subtask
-                self._stack.append(child.label)
+                stack.append(child.label)
                 state, exit_, k, child_known = self._run(child, state)
-                self._stack.pop()
+                stack.pop()
             total_k += k
-            next_sid, ending, offered = self._observe(node, model, state)
-            if exit_ is Exit.CAPPED or k == 0:
+            # _observe's fast path inline: the memo holds the state, and the space exactly
+            # what the agent kept of it (kept: space, id, offered, ids, task over)
+            seen = memo_get(state.values)
+            if (
+                seen is not None
+                and (kept := seen[3])
+                and kept[0] is space
+                and applicable[kept[1]] is kept[3]
+                and endings[kept[1]] is seen[1]
+            ):
+                _, next_sid, offered, _, done = kept
+                ending = seen[1]
+            else:
+                next_sid, ending, offered, done = self._observe(node, model, state)
+            if exit_ is _CAPPED or k == 0:
                 sid = next_sid
                 continue  # a truncated option is no sample of its outcome
             if not self.learning:
                 pass  # an evaluation episode: nothing is learned
             elif child_known or not wait:
-                if ending is Ending.GOAL:
+                if ending is _GOAL:
                     r = rewards.goal
-                elif ending is Ending.FAILURE:
+                elif ending is _FAILURE:
                     r = rewards.failure
                 else:
                     r = rewards.step
                 if task_reward:
-                    r += _discounted(self._step_rewards[first_step:], model.gamma)
+                    r += _discounted(step_rewards[first_step:], model.gamma)
                 all_known = learner.update(sid, aid, next_sid, r, k) and all_known
             else:
                 all_known = False

@@ -26,6 +26,10 @@ from palm_framework.hierarchy.loader import CheckedChild, CheckedSubtask, Hierar
 from palm_framework.protocols import Task
 from palm_framework.state import Action, State
 
+# Enum members as module globals: on Python 3.11 ``Ending.RUNNING`` costs some 0.17 us
+# (EnumType's ``__getattr__`` slows every attribute read of the class), a global much less.
+_RUNNING, _GOAL, _FAILURE = Ending.RUNNING, Ending.GOAL, Ending.FAILURE
+
 #: Default bound on the observations a grounder memoises, over all its grounded subtasks
 #: (about 0.5 KB each with their state: 200,000 take some 100 MB at most).
 OBSERVATION_CACHE_SIZE = 200_000
@@ -106,8 +110,10 @@ class GroundedSubtask:
                 tuple(self._bind(e, env, ["state", name]) for name, e in spec.features)
             )
         self.options = list(self._expand(grounder, env))
-        #: ground state values -> observation (see :meth:`observe`), bounded by the grounder
-        self._seen: dict[tuple[Any, ...], Observation] = {}
+        #: ground state values -> observation (see :meth:`observe`), bounded by the grounder;
+        #: a caller may read it (``memo.get(state.values)`` is ``observe(state)`` where it
+        #: holds the state: the agent's fast path), never write it
+        self.memo: dict[tuple[Any, ...], Observation] = {}
         #: each distinct tuple of applicable children, kept once (see :meth:`observe`)
         self._child_sets: dict[tuple[ChildRef, ...], tuple[ChildRef, ...]] = {}
 
@@ -165,10 +171,10 @@ class GroundedSubtask:
 
     def ending(self, state: State) -> Ending:
         if self._goal(state):
-            return Ending.GOAL
+            return _GOAL
         if self._failure is not None and self._failure(state):
-            return Ending.FAILURE
-        return Ending.RUNNING
+            return _FAILURE
+        return _RUNNING
 
     def children(self, state: State) -> list[ChildRef]:
         """The children applicable in ``state``; a subtask already ended there is left out."""
@@ -179,7 +185,7 @@ class GroundedSubtask:
             ref = option.fixed
             if ref is None:
                 ref = self._make_ref(option, tuple(a(state) for a in option.args))
-            if ref.subtask is not None and ref.subtask.ending(state) is not Ending.RUNNING:
+            if ref.subtask is not None and ref.subtask.ending(state) is not _RUNNING:
                 continue
             out.append(ref)
         return out
@@ -193,11 +199,11 @@ class GroundedSubtask:
         the tuple).  ``scratch`` is an empty list, the caller's to keep what it derives
         from the observation (it goes with the observation when that is evicted).
         """
-        found = self._seen.get(state.values)
+        found = self.memo.get(state.values)
         if found is None:
             ending = self.ending(state)
             children: tuple[ChildRef, ...] = ()
-            if ending is Ending.RUNNING:
+            if ending is _RUNNING:
                 listed = tuple(self.children(state))
                 sets = self._child_sets
                 interned = sets.get(listed)
@@ -207,7 +213,7 @@ class GroundedSubtask:
                     interned = sets[listed] = listed
                 children = interned
             found = (self.abstract(state), ending, children, [])
-            self._grounder.remember(self._seen, state.values, found)
+            self._grounder.remember(self.memo, state.values, found)
         return found
 
     def __repr__(self) -> str:
@@ -293,7 +299,7 @@ class Grounder:
         fewer than ``observation_cache`` observations were made)."""
         seen: set[Any] = set()
         for node in self._cache.values():
-            seen.update(node._seen)
+            seen.update(node.memo)
         return len(seen)
 
     def ground(self, name: str, args: tuple[Any, ...]) -> GroundedSubtask:
