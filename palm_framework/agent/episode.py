@@ -21,12 +21,23 @@ from palm_framework.state import Action, State
 class Episode:
     """One episode in progress: the environment's steps and what they earned."""
 
-    __slots__ = ("cap", "decisions", "on_step", "plan_seconds", "reward", "rng", "steps", "task")
+    __slots__ = (
+        "_task_step",
+        "cap",
+        "decisions",
+        "on_step",
+        "plan_seconds",
+        "reward",
+        "rng",
+        "steps",
+        "task",
+    )
 
     def __init__(
         self, task: Task, cap: int, rng: np.random.Generator, on_step: StepObserver | None
     ) -> None:
         self.task = task
+        self._task_step = task.step  # bound once: a lookup less at every step
         self.cap = cap
         self.rng = rng
         self.on_step = on_step
@@ -46,7 +57,7 @@ class Episode:
         ``stack`` is what the agent was doing (subtask labels, outermost first), for the
         step observer.
         """
-        nxt, reward, terminal = self.task.step(state, action, self.rng)
+        nxt, reward, terminal = self._task_step(state, action, self.rng)
         self.steps += 1
         self.reward += reward
         if self.on_step is not None:
