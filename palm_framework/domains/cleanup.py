@@ -180,6 +180,10 @@ class CleanupTask:
         self.rooms, self.doors, self.walls = floor.rooms, floor.doors, floor.walls
         self.open_cells = floor.open_cells
         self._room_at = floor.room_at
+        #: the kernel's tables (a step is a few look-ups): every open cell, and each room
+        #: cell's color
+        self._open = frozenset(floor.open_cells)
+        self._color_at = {cell: room.color for cell, room in floor.room_at.items()}
         self.step_cap = step_cap
         blocks = sorted((n for n in initial if n != "agent"), key=lambda n: int(n[1:]))
         self.block_names = tuple(blocks)
@@ -247,9 +251,10 @@ class CleanupTask:
         self, state: State, action: Action, rng: np.random.Generator | None
     ) -> tuple[State, float, bool]:
         """Deterministic: ``rng`` is never drawn from (so it may be None)."""
-        values = self._next(state.values, action[0])
-        if values is state.values:
-            return state, 0.0, self._goal(values)
+        v = state.values
+        values = self._next(v, action[0])
+        if values is v:
+            return state, 0.0, self._goal(v)
         done = self._goal(values)
         return State(self.layout, values), 1.0 if done else 0.0, done
 
@@ -273,32 +278,35 @@ class CleanupTask:
         return None
 
     def _goal(self, v: Sequence[Any]) -> bool:
-        for b in self._targets:
-            room = self._room_at.get((v[b], v[b + 1]))
-            if room is None or room.color != v[b + 3]:
+        """Every target in a room of its color (a loop: ``all`` of a generator costs more at
+        every step)."""
+        color_at = self._color_at
+        for b in self._targets:  # noqa: SIM110
+            if color_at.get((v[b], v[b + 1])) != v[b + 3]:  # no room there, or another color
                 return False
         return True
 
     def _next(self, v: tuple[Any, ...], name: str) -> tuple[Any, ...]:
         """The values after ``name``; ``v`` itself when nothing changes."""
-        if name == "pull":
-            return self._pulled(v)
         delta = DELTA.get(name)
         if delta is None:
+            if name == "pull":
+                return self._pulled(v)
             raise ValueError(f"cleanup has no action {name!r}")
         dx, dy = delta
         x, y = v[0] + dx, v[1] + dy
-        if self.is_wall(x, y):
+        if (x, y) not in self._open:  # a wall, or off the grid: the agent only turns
             return self._turned(v, name)
-        b = self._block_at(v, x, y)
-        if b is not None:
-            bx, by = x + dx, y + dy
-            if self.is_wall(bx, by) or self._block_at(v, bx, by) is not None:
-                return self._turned(v, name)
-            vals = list(v)
-            vals[b], vals[b + 1] = bx, by
+        for b in self._bases:  # _block_at inline: this runs at every step
+            if v[b] == x and v[b + 1] == y:
+                break
         else:
-            vals = list(v)
+            return (x, y, name, *v[3:])
+        bx, by = x + dx, y + dy
+        if (bx, by) not in self._open or self._block_at(v, bx, by) is not None:
+            return self._turned(v, name)
+        vals = list(v)
+        vals[b], vals[b + 1] = bx, by
         vals[0], vals[1], vals[2] = x, y, name
         return tuple(vals)
 
