@@ -470,7 +470,10 @@ class TaxiTask:
         """Base slots of the passengers whose goal this move may change."""
         if self._fickle_once:
             return [b for b in self._bases if vals[b + _IN] and not vals[b + _SPENT]]
-        return [b for b in self._bases if vals[b + _IN]][:1]
+        for b in self._bases:  # the first rider only (a loop: it runs at every move)
+            if vals[b + _IN]:
+                return [b]
+        return []
 
     def _fickle_outcomes(self, vals: list[Any]) -> Outcomes:
         """Every way the fickle rule can rewrite goals after a move, with its probability."""
