@@ -131,10 +131,21 @@ def problems_from_validation(
     pydantic's union members (``args.p.str``, ``args.p.int``...) are folded into one problem
     at the real JSON path, type errors say what was expected and what was found, and an
     unknown key names the allowed keys or the close match it probably meant.
+
+    The problems come in the document's order, not pydantic's (which changed in 2.14:
+    unknown keys moved after the fields' errors), so what a user reads, and the outputs the
+    docs quote, are the same whatever the pydantic version: by the position of the JSON path
+    in ``data`` (a key where it is written, an item by its index, an object before what it
+    holds, so a field missing from an object before the keys written in it, in the model's
+    field order), then by message. Without ``data`` the positions are unknown: by JSON path,
+    then message.
     """
     items = err.errors(include_url=False)
     if data is _MISSING_DATA:
-        return [_plain_problem(item, file, prefix) for item in items]
+        plain = [
+            (_path_order(_real_loc(item)), _plain_problem(item, file, prefix)) for item in items
+        ]
+        return _unique(_in_order(plain))
     located = [_locate(item, data) for item in items]
     found: list[tuple[int, Problem]] = []
     done: set[int] = set()
@@ -172,15 +183,58 @@ def problems_from_validation(
         if text is None:
             text = shown_text(item.get("input"))
         found.append((i, Problem(file, json_path([*prefix, *keys]), message, text)))
-    return _unique([p for _, p in sorted(found, key=lambda pair: pair[0])])
+    ordered = [(_document_order(located[i][0], data, model), p) for i, p in found]
+    return _unique(_in_order(ordered))
+
+
+#: One step of a problem's place in its document: (written, index, name).
+_Step = tuple[int, int, str]
+
+
+def _in_order(placed: list[tuple[tuple[_Step, ...], Problem]]) -> list[Problem]:
+    """The problems by place, then message (see problems_from_validation)."""
+    return [p for _, p in sorted(placed, key=lambda pair: (pair[0], pair[1].message))]
+
+
+def _document_order(
+    keys: list[object], data: Any, model: type[BaseModel] | None
+) -> tuple[_Step, ...]:
+    """Where the JSON path ``keys`` is in ``data``: each key's index among its object's keys
+    as written (``json`` keeps their order), each item's index; a key not written (a missing
+    field, a problem of the object that lacks it) before the written ones, in the order the
+    model declares its fields."""
+    out: list[_Step] = []
+    node = data
+    for depth, key in enumerate(keys):
+        if isinstance(node, dict) and isinstance(key, str) and key in node:
+            out.append((1, list(node).index(key), ""))
+            node = node[key]
+        elif isinstance(node, list) and isinstance(key, int) and 0 <= key < len(node):
+            out.append((1, key, ""))
+            node = node[key]
+        else:
+            declared = _allowed_keys(model, keys[:depth])
+            name = str(key)
+            out.append((0, declared.index(name) if name in declared else len(declared), name))
+            node = None
+    return tuple(out)
+
+
+def _path_order(loc: Sequence[object]) -> tuple[_Step, ...]:
+    """A JSON path's order when the document is unknown: indices by number, keys by name."""
+    return tuple((0, part, "") if isinstance(part, int) else (1, 0, str(part)) for part in loc)
 
 
 def _plain_problem(item: Any, file: str, prefix: Sequence[object]) -> Problem:
     """The problem for a pydantic error, its message as pydantic wrote it."""
-    loc = [p for p in item["loc"] if not (isinstance(p, str) and "[" in p and p.endswith("]"))]
     value = item.get("input")
     text = None if isinstance(value, dict | list) or value is None else repr(value)
-    return Problem(file, json_path([*prefix, *loc]), item["msg"], text)
+    return Problem(file, json_path([*prefix, *_real_loc(item)]), item["msg"], text)
+
+
+def _real_loc(item: Any) -> list[object]:
+    """An error's ``loc`` without pydantic's union tags (``function-after[...]``)."""
+    return [p for p in item["loc"] if not (isinstance(p, str) and "[" in p and p.endswith("]"))]
 
 
 def _locate(item: Any, data: Any) -> tuple[list[object], int | None, str | None]:
