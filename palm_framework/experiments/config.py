@@ -14,7 +14,7 @@ from __future__ import annotations
 import copy
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Annotated, Any, Literal, Union
+from typing import Annotated, Any, Literal, Protocol, Union, runtime_checkable
 
 from pydantic import (
     AfterValidator,
@@ -284,6 +284,8 @@ def check_experiment(
             resolved.append(found)
         except ProblemsError as err:
             problems.extend(err.problems)
+    if options is not None:
+        problems.extend(_step_cap_problems(resolved, file, domain, options, spec))
     if options is not None and not problems:
         problems.extend(_capability_problems(resolved, data, file, domain, options, spec))
     if problems:
@@ -386,6 +388,41 @@ def _foreign_field(problem: Problem, kind: str, entry: Any, registry: Any) -> Pr
     own = ", ".join(registry.agent(kind).Settings.model_fields)
     message = f"{key!r} is a field of {which}, not of kind {kind} (its fields: {own})"
     return Problem(problem.file, problem.path, message, problem.text)
+
+
+@runtime_checkable
+class ChecksStepCap(Protocol):
+    """An optional capability of a domain whose tasks cannot play an episode past a limit of
+    their own (a Gymnasium env's TimeLimit: :mod:`palm_framework.gym`), so an agent's
+    larger ``step_cap`` is refused when the experiment is checked, not met mid-run."""
+
+    def step_cap_problem(self, options: BaseModel, step_cap: int) -> str | None:
+        """Why ``step_cap`` cannot run on the tasks of ``options``, or None."""
+        ...
+
+
+def _step_cap_problems(
+    agents: list[ResolvedAgent], file: str, domain: Any, options: BaseModel, spec: ExperimentSpec
+) -> list[Problem]:
+    """Each agent's ``step_cap`` that its domain refuses (:class:`ChecksStepCap`), on the
+    experiment's tasks and on its pretraining tasks."""
+    labels = [a.label for a in spec.agents]
+    problems = []
+    for agent in agents:
+        cap = agent.spec.step_cap
+        if cap is None:  # the task's own cap
+            continue
+        where = json_path(["agents", labels.index(agent.spec.label), "step_cap"])
+        places = [("", domain, options)]
+        if agent.pretrain is not None:
+            pre = agent.pretrain
+            places.append((" on its pretraining tasks", pre.domain, pre.options))
+        for on, place, opts in places:
+            why = place.step_cap_problem(opts, cap) if isinstance(place, ChecksStepCap) else None
+            if why:
+                message = f"agent {agent.spec.label!r}{on}: {why}"
+                problems.append(Problem(file, where, message, str(cap)))
+    return problems
 
 
 def _capability_problems(

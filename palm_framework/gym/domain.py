@@ -11,7 +11,9 @@ env once), so ``"options": {"is_rainy": true}`` makes rainy Taxi.  A task is one
   "sample"``, which resets with a fresh seed each episode (:meth:`GymTask.sample_start`);
 - **truncation** is the task's step cap: Gymnasium's ``TimeLimit`` (``max_episode_steps``)
   becomes ``step_cap``, so PALM ends the episode as capped on the step the env truncates
-  it; stepping past a truncation is refused;
+  it; an agent's own ``step_cap`` above the TimeLimit is refused when the experiment is
+  checked (:func:`step_cap_refusal`), since a toy-text task, stepped past a truncation,
+  starts a new env episode (for probes), and a simulator refuses the step;
 - **goal and failure**: ``terminated`` is a property of the adapter's states (Taxi:
   delivered; FrozenLake: a hole or the goal, the hole a failure).  Which terminations are
   goals is the hierarchy's to say, in its root's goal and failure expressions.
@@ -29,7 +31,7 @@ from collections.abc import Callable, Mapping, Sequence
 from typing import TYPE_CHECKING, Any, ClassVar
 
 import numpy as np
-from pydantic import BaseModel, ConfigDict, model_validator
+from pydantic import BaseModel, ConfigDict, PrivateAttr, model_validator
 
 from palm_framework.errors import RunError
 from palm_framework.gym.adapters import Adapter, GenericAdapter, transition_table
@@ -68,6 +70,30 @@ def adapter_for(env: Any) -> type[Adapter]:
         return TOY_TEXT[entry]
     cls = type(env.unwrapped)
     return TOY_TEXT.get(f"{cls.__module__}:{cls.__qualname__}", GenericAdapter)
+
+
+def time_limit(env: Any) -> int | None:
+    """The made env's ``TimeLimit`` (``max_episode_steps``), or None if it has none."""
+    steps = env.spec.max_episode_steps if env.spec is not None else None
+    return None if steps is None else int(steps)
+
+
+def step_cap_refusal(domain: str, step_cap: int, limit: int | None) -> str | None:
+    """Why an agent's per-episode ``step_cap`` cannot run on an env whose TimeLimit is
+    ``limit``, or None if it can.
+
+    The env truncates its episode at the TimeLimit.  A task that can be restored (the
+    toy-text envs) starts a new env episode on a step past it, as the exact-model probes
+    need, so a larger cap would silently play on into another episode; a simulator
+    refuses the step mid-run.  Either way it must be refused before anything runs.
+    """
+    if limit is None or step_cap <= limit:
+        return None
+    return (
+        f"step_cap {step_cap} is more than {domain}'s TimeLimit of {limit} steps, where the "
+        "env ends its episode (a step past it would begin a new one); lower the step_cap to "
+        f"at most {limit}, or raise the option max_episode_steps to at least {step_cap}"
+    )
 
 
 # --------------------------------------------------------------------------- the task
@@ -255,6 +281,8 @@ def make_domain(
         """Keyword arguments of ``gymnasium.make`` (checked by making the env)."""
 
         model_config = ConfigDict(extra="allow")
+        #: the TimeLimit of the env these options make (measured when they are checked)
+        _time_limit: int | None = PrivateAttr(None)
 
         @model_validator(mode="after")
         def _makes(self) -> GymOptions:
@@ -268,9 +296,11 @@ def make_domain(
                         f"its options: {allowed}"
                     )
             try:
-                gymnasium.make(env_id, **kwargs).close()
+                env = gymnasium.make(env_id, **kwargs)
             except Exception as err:
                 raise ValueError(f"gymnasium.make({env_id!r}, ...) failed: {err}") from None
+            self._time_limit = time_limit(env)
+            env.close()
             return self
 
     class GymDomain:
@@ -286,6 +316,13 @@ def make_domain(
             self.primitives: Mapping[str, PrimitiveSpec] = dict(primitives)
             self.helpers: Mapping[str, HelperSpec] = dict(helpers)
 
+        def step_cap_problem(self, options: BaseModel, step_cap: int) -> str | None:
+            """Why an agent's ``step_cap`` cannot run on these options' env (above its
+            TimeLimit), or None; asked when an experiment is checked."""
+            if not isinstance(options, GymOptions):
+                options = GymOptions.model_validate(options)
+            return step_cap_refusal(domain_name, step_cap, options._time_limit)
+
         def make_env(self, options: BaseModel) -> Any:
             """The env these options make."""
             return gymnasium.make(env_id, **dict(options.model_extra or {}))
@@ -296,7 +333,7 @@ def make_domain(
                 options = GymOptions.model_validate(options)
             env = self.make_env(options)
             translate = chosen(env)
-            cap = env.spec.max_episode_steps if env.spec is not None else None
+            cap = time_limit(env)
             cls = (
                 ModelGymTask
                 if translate.has_exact_model() and transition_table(env) is not None
