@@ -209,6 +209,18 @@ class EstimatesStates(Protocol):
 
 
 @runtime_checkable
+class ChecksStepCap(Protocol):
+    """An optional capability of a :class:`Domain` whose tasks cannot play an episode past a
+    limit of their own (a Gymnasium env's TimeLimit: :mod:`palm_framework.gym`), so that an
+    agent's larger ``step_cap`` is refused when the experiment is checked, not met mid-run
+    (``check_experiment`` asks for it)."""
+
+    def step_cap_problem(self, options: BaseModel, step_cap: int) -> str | None:
+        """Why ``step_cap`` cannot run on the tasks of ``options``, or None."""
+        ...
+
+
+@runtime_checkable
 class DeclaresValues(Protocol):
     """An optional capability of a :class:`Domain`: every value each attribute can take in
     any task drawn with some options, in a fixed order.

@@ -134,3 +134,33 @@ def test_palm_validate_reports_it(tmp_path: Path) -> None:
         timeout=300,
     )
     assert (done.returncode, done.stdout) == (0, f"ok: {path} (experiment)\n"), done.stderr
+
+
+def test_an_option_on_the_command_line_that_lowers_the_time_limit_is_refused(
+    tmp_path: Path,
+) -> None:
+    # `palm run FILE --option max_episode_steps=100` with a step cap of 150 in FILE: the
+    # options from the command line go through the same check (they once skipped it)
+    path = tmp_path / FILE
+    path.write_text(json.dumps(experiment(150)))
+    done = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "palm_framework.cli",
+            "run",
+            str(path),
+            "--jobs",
+            "1",
+            "--option",
+            "max_episode_steps=100",
+            "--out",
+            str(tmp_path / "run"),
+        ],
+        capture_output=True,
+        text=True,
+    )
+    assert done.returncode == 2, done.stdout + done.stderr
+    assert "Traceback" not in done.stderr
+    assert f"agents[1].step_cap: agent 'capped': {advice(150, 100)}" in done.stderr
+    assert not (tmp_path / "run" / "episodes.csv").exists()

@@ -28,7 +28,12 @@ from palm_framework.agent.episode import run_episode
 from palm_framework.analysis.optimal import GroundModel, flat_values
 from palm_framework.discovery.demos import Demonstration, write_demonstrations
 from palm_framework.errors import Problem, ProblemsError, RunError, problems_from_validation
-from palm_framework.experiments.config import Experiment, ResolvedAgent, load_experiment
+from palm_framework.experiments.config import (
+    Experiment,
+    ResolvedAgent,
+    load_experiment,
+    step_cap_problems,
+)
 from palm_framework.experiments.runner import make_agent
 from palm_framework.protocols import Domain, HasFailure, HasTransitions, Task, reached_goal
 from palm_framework.state import Action, State
@@ -317,6 +322,12 @@ def with_options(experiment: Experiment, values: Mapping[str, Any]) -> Experimen
             problems_from_validation(err, "command line", ["--option"], data=merged, model=model)
         ) from None
     spec = experiment.spec.model_copy(update={"options": merged})
+    # the new options may lower a domain's own episode limit below an agent's step cap
+    refused = step_cap_problems(
+        experiment.agents, experiment.source, experiment.domain, options, spec
+    )
+    if refused:
+        raise ProblemsError(refused)
     return dataclasses.replace(experiment, spec=spec, options=options)
 
 

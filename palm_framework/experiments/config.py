@@ -14,7 +14,7 @@ from __future__ import annotations
 import copy
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Annotated, Any, Literal, Protocol, Union, runtime_checkable
+from typing import Annotated, Any, Literal, Union
 
 from pydantic import (
     AfterValidator,
@@ -50,7 +50,7 @@ from palm_framework.hierarchy.loader import (
     resolve_hierarchy_path,
 )
 from palm_framework.plugins import strict_validate
-from palm_framework.protocols import ChecksSettings, ExportsCounts, HasTransitions
+from palm_framework.protocols import ChecksSettings, ChecksStepCap, ExportsCounts, HasTransitions
 from palm_framework.transfer.signature import differences, subtask_signature
 from palm_framework.transfer.store import ModelRecord, check_records, read_model_folder
 from palm_framework.util.strict import StrictModel
@@ -69,6 +69,7 @@ __all__ = [
     "check_experiment",
     "experiment_model",
     "load_experiment",
+    "step_cap_problems",
 ]
 
 PRESET_FOLDER = Path(__file__).resolve().parent / "presets"
@@ -285,7 +286,7 @@ def check_experiment(
         except ProblemsError as err:
             problems.extend(err.problems)
     if options is not None:
-        problems.extend(_step_cap_problems(resolved, file, domain, options, spec))
+        problems.extend(step_cap_problems(resolved, file, domain, options, spec))
     if options is not None and not problems:
         problems.extend(_capability_problems(resolved, data, file, domain, options, spec))
     if problems:
@@ -390,18 +391,7 @@ def _foreign_field(problem: Problem, kind: str, entry: Any, registry: Any) -> Pr
     return Problem(problem.file, problem.path, message, problem.text)
 
 
-@runtime_checkable
-class ChecksStepCap(Protocol):
-    """An optional capability of a domain whose tasks cannot play an episode past a limit of
-    their own (a Gymnasium env's TimeLimit: :mod:`palm_framework.gym`), so an agent's
-    larger ``step_cap`` is refused when the experiment is checked, not met mid-run."""
-
-    def step_cap_problem(self, options: BaseModel, step_cap: int) -> str | None:
-        """Why ``step_cap`` cannot run on the tasks of ``options``, or None."""
-        ...
-
-
-def _step_cap_problems(
+def step_cap_problems(
     agents: list[ResolvedAgent], file: str, domain: Any, options: BaseModel, spec: ExperimentSpec
 ) -> list[Problem]:
     """Each agent's ``step_cap`` that its domain refuses (:class:`ChecksStepCap`), on the
