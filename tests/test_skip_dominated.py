@@ -15,15 +15,24 @@ import numpy as np
 import pytest
 from mdp_fixtures import TableModel, grid_learning
 
+from palm_framework.abstract_space import AbstractSpace, Ending
 from palm_framework.experiments.config import load_experiment
 from palm_framework.experiments.runner import make_agent, trial_task
+from palm_framework.learners.rmax import RMax, RMaxSettings
 from palm_framework.planners.value_iteration import (
     ValueIteration,
     ValueIterationSettings,
     _imagined_winners,
 )
 from palm_framework.plugins import default_registry
-from palm_framework.protocols import IMAGINED, BoundsValues, Outcome, pair_value_bound
+from palm_framework.protocols import (
+    IMAGINED,
+    BoundsValues,
+    LearnerContext,
+    Outcome,
+    PseudoRewards,
+    pair_value_bound,
+)
 from palm_framework.util.ties import TIE_TOLERANCE
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -114,3 +123,50 @@ def test_an_agent_with_it_skips_most_early_solves_reproducibly(tmp_path: Path) -
     _, computed_off, skipped_off = _cleanup_run(tmp_path, False, 12)
     assert skipped_off == 0 and skipped > computed
     assert computed < computed_off / 3
+
+
+class _Bounded(TableModel):
+    """A table model that declares a value bound (``BoundsValues``)."""
+
+    def value_bound(self) -> float:
+        return 10.0
+
+
+def test_a_draw_is_kept_as_a_solves_plan_would_keep_it() -> None:
+    # states 0 and 1 each have three unknown actions (10 to the imagined state): dominated
+    unknown = [Outcome(1.0, IMAGINED, 10.0, 1)]
+    table = {s: {a: unknown for a in range(3)} for s in (0, 1)}
+    model = _Bounded(table, gamma=0.9)
+    vi = ValueIteration(ValueIterationSettings(skip_dominated=True), np.random.default_rng(0))
+    first = vi.plan(model, 0)
+    assert (vi.plans_skipped, vi.plans_reused, vi.plans_computed) == (1, 0, 0)
+    assert vi.plan(model, 0) == first and vi.plans_reused == 1  # the same state: kept
+    vi.plan(model, 1)  # another state: a solve there would have drawn every choice afresh
+    vi.plan(model, 0)
+    assert (vi.plans_skipped, vi.plans_reused) == (3, 1)
+    vi.plan(model, 0)
+    assert (vi.plans_skipped, vi.plans_reused) == (3, 2)
+    # a new version of a model without a change log may have changed state 0: drawn again
+    model.set_outcomes(1, 0, [Outcome(1.0, 0, 0.0, 1)])
+    vi.plan(model, 0)
+    assert (vi.plans_skipped, vi.plans_reused) == (4, 2)
+
+
+def test_a_change_elsewhere_keeps_the_draw_under_a_change_log() -> None:
+    space = AbstractSpace()
+    acts = [space.action_id(a) for a in "abc"]
+    s0, s1 = (space.observe(k, Ending.RUNNING, acts) for k in ("s0", "s1"))
+    context = LearnerContext(space, 0.9, PseudoRewards(), np.random.default_rng(0))
+    learner = RMax(RMaxSettings(m=2), context)
+    vi = ValueIteration(ValueIterationSettings(skip_dominated=True), np.random.default_rng(3))
+    drawn = vi.plan(learner.model, s0)
+    version = learner.model.version
+    for _ in range(2):  # s1's pair (s1, a) becomes known: a new version, logged at s1 only
+        learner.update(s1, acts[0], s1, 0.0, 1)
+    assert learner.model.version != version
+    assert vi.plan(learner.model, s0) == drawn
+    assert (vi.plans_skipped, vi.plans_reused) == (1, 1)
+    for _ in range(2):  # now s0 itself changes: drawn anew
+        learner.update(s0, acts[0], s1, 0.0, 1)
+    vi.plan(learner.model, s0)
+    assert vi.plans_skipped == 2

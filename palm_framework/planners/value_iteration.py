@@ -19,7 +19,7 @@ every reachable state from the same warm start, which is what this planner did b
 from __future__ import annotations
 
 import math
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import Any, NamedTuple, cast
 
@@ -90,6 +90,8 @@ class _Entry:
         "arrays",
         "bounded",
         "bounds",
+        "drawn",
+        "drawn_version",
         "fixed",
         "flat",
         "hit_report",
@@ -97,8 +99,6 @@ class _Entry:
         "last",
         "logged",
         "mark",
-        "optimistic",
-        "optimistic_version",
         "policy",
         "preferred",
         "qs",
@@ -135,9 +135,10 @@ class _Entry:
         self.last: dict[int, int] = {}
         #: state id -> the action to take among tied ones instead of drawing (see ``prefer``)
         self.preferred: dict[int, int] = {}
-        #: state id -> the action ``_dominated`` chose there under ``optimistic_version``
-        self.optimistic: dict[int, int] = {}
-        self.optimistic_version: int | None = None
+        #: (state id, action) of ``_dominated``'s last draw, kept until it draws anew (see
+        #: there); ``drawn_version``: the model version it last looked at
+        self.drawn: tuple[int, int] | None = None
+        self.drawn_version: int | None = None
         #: state id -> its ``_imagined_winners`` under ``winner_bound``, kept until the
         #: state changes (the model's change log since ``winner_mark``)
         self.winners: dict[int, tuple[int, ...] | None] = {}
@@ -207,6 +208,7 @@ class ValueIteration:
             found = self._dominated(cast(BoundsValues, model), entry, state)
             if found is not None:
                 return found
+            entry.drawn = None  # a replan draws every choice afresh
         if entry.version != version:
             alone = _imagined_only(model, state)
             if alone is not None:  # every action unknown: no sweep (docs/performance.md)
@@ -238,23 +240,26 @@ class ValueIteration:
 
     def _dominated(self, model: BoundsValues, entry: _Entry, state: int) -> int | None:
         """The action at ``state`` when an action leading surely to ``IMAGINED`` beats every
-        other whatever the values, drawn once per state and model version (None: solve).
+        other whatever the values (None: solve).  The ``skip_dominated`` setting.
 
-        The ``skip_dominated`` setting.  A solve would tie exactly the actions
-        :func:`_imagined_winners` names and draw among them, as this does, but at other
-        moments (a solve's plan is drawn afresh at every replan), so the episodes differ
-        from a solve's in their tie draws, not in what is drawn among."""
+        A solve would tie exactly the actions :func:`_imagined_winners` names and draw among
+        them, as this does, without reading a row or sweeping.  The draw is kept as a solve's
+        plan would keep it: a solve at any other state makes a new plan whose choices are all
+        drawn afresh, so the draw holds until this draws at another state, until a replan,
+        or until the model changes this state; at the same state in between, it is taken
+        again.  The episodes still differ from a solve's: the draws fall at other moments,
+        and the plan's other states keep their earlier choices (docs/performance.md)."""
         learned = cast(LearnedModel, model)
         version = learned.version
-        if entry.optimistic_version != version:
-            entry.optimistic = {}
-            entry.optimistic_version = version
-            self._forget_winners(learned, entry)
-        else:
-            found = entry.optimistic.get(state)
-            if found is not None:
-                self.plans_reused += 1
-                return found
+        if entry.drawn_version != version:
+            changed = self._forget_winners(learned, entry)
+            if entry.drawn is not None and (changed is None or entry.drawn[0] in changed):
+                entry.drawn = None
+            entry.drawn_version = version
+        drawn = entry.drawn
+        if drawn is not None and drawn[0] == state:
+            self.plans_reused += 1
+            return drawn[1]
         winners = entry.winners
         tied = winners.get(state, _UNSEEN)
         if tied is _UNSEEN:
@@ -266,13 +271,14 @@ class ValueIteration:
         else:
             hint = entry.preferred.get(state)
             action = hint if hint in tied else tied[int(self.rng.random() * len(tied))]
-        entry.optimistic[state] = entry.last[state] = action
+        entry.drawn = (state, action)
+        entry.last[state] = action
         self.plans_skipped += 1
         self.last_report = PlanReport(1, 0, 0.0, True, cached=False)
         return action
 
     @staticmethod
-    def _forget_winners(model: LearnedModel, entry: _Entry) -> None:
+    def _forget_winners(model: LearnedModel, entry: _Entry) -> Sequence[int] | None:
         """Drop the kept :func:`_imagined_winners` of the states the model changed (all of
         them without a change log, or when the value bound moved)."""
         bound = cast(BoundsValues, model).value_bound()
@@ -288,6 +294,7 @@ class ValueIteration:
                 pop(x, None)
         entry.winner_bound = bound
         entry.winner_mark = None if log is None else log.change_mark()
+        return changed
 
     def _plan_alone(
         self, model: LearnedModel, entry: _Entry, state: int, rewards: list[float]
