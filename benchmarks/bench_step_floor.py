@@ -11,6 +11,20 @@ CPU time is measured around each episode (the machine is shared and noisy).
     python benchmarks/bench_step_floor.py EXPERIMENT --episodes 20
     python benchmarks/bench_step_floor.py --skip-dominated         # the planner setting on
 
+Seconds on a shared machine swing by a fifth between processes; instruction counts do not.
+``--save-choices FILE`` keeps the recorded choices, and ``--replay-only FILE`` plays only the
+replay, so that callgrind can count the floor's instructions (the same FILE serves any
+version that plays the same episodes):
+
+    python benchmarks/bench_step_floor.py --save-choices /tmp/c11.json
+    valgrind --tool=callgrind --callgrind-out-file=/tmp/cg.10 \
+        python benchmarks/bench_step_floor.py --replay-only /tmp/c11.json --episodes 10
+    valgrind --tool=callgrind --callgrind-out-file=/tmp/cg.0 \
+        python benchmarks/bench_step_floor.py --replay-only /tmp/c11.json --episodes 0
+
+The difference of the two totals ("Collected"), over the steps printed, is the floor's
+instructions per step.
+
 Issue 14 asks for Cleanup 11 x 11's first 10 episodes under 100 ms each (median); most of
 them run into the 10,000-step cap, so that leaves 10 us per primitive step for everything.
 """
@@ -56,11 +70,32 @@ class Replay:
         return action
 
 
+def replay_only(agent: Any, env_rng: Any, path: Path, episodes: int) -> int:
+    """Play ``episodes`` episodes replaying the choices saved in ``path``: the floor alone."""
+    choices: deque[tuple[int, int]] = deque(tuple(c) for c in json.loads(path.read_text()))
+    make_model = agent.make_model
+
+    def replaying_model(*a: Any, **kw: Any) -> Any:
+        model = make_model(*a, **kw)
+        model.planner = Replay(choices)
+        return model
+
+    agent.make_model = replaying_model
+    began, steps = time.process_time(), 0
+    for _ in range(episodes):
+        steps += agent.run_episode(env_rng).steps
+    cpu = time.process_time() - began
+    print(f"replayed {episodes} episodes, {steps:,} steps, {cpu:.2f} s of CPU")
+    return 0
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("experiment", nargs="?", default=str(DEFAULT))
     parser.add_argument("--episodes", type=int, default=10)
     parser.add_argument("--skip-dominated", action="store_true")
+    parser.add_argument("--save-choices", type=Path, help="write the recorded choices here")
+    parser.add_argument("--replay-only", type=Path, help="replay the choices of this file only")
     args = parser.parse_args(argv)
 
     from palm_framework.agent.palm import PalmAgent
@@ -80,6 +115,9 @@ def main(argv: list[str] | None = None) -> int:
         return 2
 
     choices: deque[tuple[int, int]] = deque()
+    if args.replay_only is not None:
+        return replay_only(replayed, env_replayed, args.replay_only, args.episodes)
+    made: list[tuple[int, int]] = []  # every choice, for --save-choices
     make_model = planned.make_model
 
     def recording_model(*a: Any, **kw: Any) -> Any:  # wrap each new model's planner
@@ -90,6 +128,7 @@ def main(argv: list[str] | None = None) -> int:
             def plan(self, learned: Any, state: int) -> int:
                 action = inner.plan(learned, state)
                 choices.append((state, action))
+                made.append((state, action))
                 return action
 
         model.planner = Recorder()  # type: ignore[assignment]
@@ -115,6 +154,8 @@ def main(argv: list[str] | None = None) -> int:
         assert again.steps == result.steps and not choices
         rows.append((result.steps, full * 1000, floor * 1000))
 
+    if args.save_choices is not None:
+        args.save_choices.write_text(json.dumps(made))
     print(f"{Path(args.experiment).stem}, trial 0, first {args.episodes} episodes", end="")
     print(", skip_dominated" if args.skip_dominated else "", "(CPU ms per episode):")
     print("| episode | steps | with planning | planning replayed (floor) | floor per step (us) |")
