@@ -14,6 +14,9 @@ states that can reach a value it moved are swept again (:func:`~palm_framework.p
 kernel.sweep`): every other value is already what a further sweep would give, bit for bit.
 So the values, the number of sweeps and therefore the plans are exactly those of sweeping
 every reachable state from the same warm start, which is what this planner did before.
+
+One setting, off by default, trades that for speed: ``skip_dominated`` takes a decision
+without solving where an unknown action provably wins (``ValueIteration._dominated``).
 """
 
 from __future__ import annotations
@@ -280,7 +283,8 @@ class ValueIteration:
     @staticmethod
     def _forget_winners(model: LearnedModel, entry: _Entry) -> Sequence[int] | None:
         """Drop the kept :func:`_imagined_winners` of the states the model changed (all of
-        them without a change log, or when the value bound moved)."""
+        them without a change log, or when the value bound moved); return the states the
+        log names (None: any may have changed)."""
         bound = cast(BoundsValues, model).value_bound()
         log = cast(HasChangeLog, model) if entry.logged else None
         changed = None
