@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import json
 import math
+import os
 from pathlib import Path
 
 import numpy as np
@@ -99,21 +100,29 @@ def test_it_declines_where_a_known_pair_ties_the_imagined_reward() -> None:
     assert _imagined_winners(model, 0, 11.2) is None
 
 
+def _agent(tmp_path: Path, path: Path, label: str, trial: int, skip: bool):  # type: ignore[no-untyped-def]
+    """The agent ``label`` of the experiment at ``path`` for ``trial``, with value
+    iteration's skip_dominated on or off everywhere it plans (and its environment's rng)."""
+    spec = json.loads(path.read_text())
+    spec.pop("$schema", None)
+    spec["agents"] = [a for a in spec["agents"] if a["label"] == label]
+    planner = {"name": "value_iteration", "params": {"skip_dominated": skip}}
+    spec["agents"][0]["overrides"] = {"defaults": {"planner": planner}}
+    written = tmp_path / f"{label}-skip-{skip}.json"
+    written.write_text(json.dumps(spec))
+    registry = default_registry()
+    experiment = load_experiment(str(written), registry)
+    task = trial_task(experiment, trial)
+    return make_agent(experiment, experiment.agents[0], task, trial, registry)
+
+
 def _cleanup_run(tmp_path: Path, skip: bool, episodes: int) -> tuple[list[int], int, int]:
     """Trial 0 of Cleanup 7 x 5 with PALM-EC, skip_dominated on or off: steps per episode,
     plans computed and decisions skipped."""
-    spec = json.loads((ROOT / "experiments/scaling/scaling-cleanup-7x5.json").read_text())
-    del spec["$schema"]
-    planner = {"name": "value_iteration", "params": {"skip_dominated": skip}}
-    spec["agents"][0]["overrides"] = {"defaults": {"planner": planner}}
-    path = tmp_path / f"skip-{skip}.json"
-    path.write_text(json.dumps(spec))
-    registry = default_registry()
-    experiment = load_experiment(str(path), registry)
-    task = trial_task(experiment, 0)
-    agent, rng = make_agent(experiment, experiment.agents[0], task, 0, registry)
+    path = ROOT / "experiments/scaling/scaling-cleanup-7x5.json"
+    agent, rng = _agent(tmp_path, path, "palm-ec", 0, skip)
     steps = [agent.run_episode(rng).steps for _ in range(episodes)]
-    planners = [m.planner for m in agent.models.values()]  # type: ignore[attr-defined]
+    planners = [m.planner for m in agent.models.values()]
     return steps, sum(p.plans_computed for p in planners), sum(p.plans_skipped for p in planners)
 
 
@@ -170,3 +179,48 @@ def test_a_change_elsewhere_keeps_the_draw_under_a_change_log() -> None:
         learner.update(s0, acts[0], s1, 0.0, 1)
     vi.plan(learner.model, s0)
     assert vi.plans_skipped == 2
+
+
+SLOW = pytest.mark.skipif(
+    not os.environ.get("PALM_SLOW"), reason="slow: set PALM_SLOW=1 to check it on real runs"
+)
+
+
+@SLOW
+@pytest.mark.parametrize(
+    ("file", "label", "trials", "episodes"),
+    [
+        ("baseline-b-taxi-fickle.json", "palm-et", 3, 60),
+        ("cleanup-b-3rooms-7x7.json", "palm-ec", 1, 30),
+    ],
+)
+def test_on_real_runs_every_skipped_decision_ties_as_a_full_solve(
+    file: str,
+    label: str,
+    trials: int,
+    episodes: int,
+    tmp_path: Path,
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    # PALM_SLOW=1 python -m pytest -q tests/test_skip_dominated.py -k real_runs
+    checker = ValueIteration(ValueIterationSettings(), np.random.default_rng(0))
+    dominated = ValueIteration._dominated
+    checked: list[int] = []
+
+    def compared(self, model, entry, state):  # type: ignore[no-untyped-def]
+        action = dominated(self, model, entry, state)
+        if action is not None:
+            _, _, q = checker.solve(model, state)
+            best = max(q[state].values())
+            tied = tuple(a for a, v in q[state].items() if v >= best - TIE_TOLERANCE)
+            assert entry.winners[state] == tied and action in tied
+            checked.append(state)
+        return action
+
+    monkeypatch.setattr(ValueIteration, "_dominated", compared)
+    for trial in range(trials):
+        agent, rng = _agent(tmp_path, ROOT / "experiments" / file, label, trial, True)
+        for _ in range(episodes):
+            agent.run_episode(rng)
+    assert len(checked) > 1000
+    print(f"{len(checked):,} skipped decisions tied as full solves")  # for the docs' figure
